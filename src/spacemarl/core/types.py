@@ -1,0 +1,43 @@
+"""The typed per-step output of every environment."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax
+from flax import struct
+
+Array = jax.Array
+
+
+@struct.dataclass
+class TimeStep:
+    """What one ``reset`` or ``step`` returns, for the whole team.
+
+    Attributes:
+        obs: ``(n_agents, obs_dim) float32`` — after an auto-reset, the new episode's first obs.
+        final_obs: ``(n_agents, obs_dim) float32`` — the true last observation of the step
+            (equal to ``obs`` unless the episode ended), for bootstrapping at a time-out.
+        reward: ``(n_agents,) float32`` reward of the transition.
+        terminated: ``() bool`` — the task ended.
+        truncated: ``() bool`` — the time limit ended it.
+        alive: ``(n_agents,) bool`` — agents able to act on ``obs`` (failed ones are False).
+        action_mask: ``(n_agents, n_actions) bool`` for discrete actions; all True otherwise
+            (``n_actions`` is 1 for continuous actions).
+        info: typed per-environment metrics; on the step that ends an episode they describe
+            the episode that just ended.
+    """
+
+    obs: Array
+    final_obs: Array
+    reward: Array
+    terminated: Array
+    truncated: Array
+    alive: Array
+    action_mask: Array
+    info: Any
+
+    @property
+    def done(self) -> Array:
+        """``() bool``: the episode ended at this step (terminated or truncated)."""
+        return self.terminated | self.truncated

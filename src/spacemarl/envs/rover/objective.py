@@ -1,0 +1,191 @@
+"""The rover team objective (ROVER DETAILS of SPEC) and its order-statistics closed form.
+
+Everything here works on distances of one step, ``(n_pois, n_rovers)``; an episode's objective
+is, per POI, the best step: ``G = Σ_j max_t value_t(j)``. Two implementations:
+
+* :func:`weighted_step_values` — any multiset of rovers given by integer ``weights`` (0 removes a
+  rover, 1 + n adds n copies): the generic objective hook the credit layer vmaps over;
+* :func:`closed_form_step_values` — G, every rover removed (for D) and every rover alone (for
+  P) at once from the k + 1 smallest distances per POI, with no re-evaluation per rover.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+Array = jax.Array
+
+
+def metric_distance(squared_norm: Array, delta_min: Array | float, metric: str) -> Array:
+    """δ(a, b) from ``‖a − b‖²``: ``max(‖·‖², δ_min²)`` (``squared``) or ``max(‖·‖, δ_min)``."""
+    if metric == "squared":
+        return jnp.maximum(squared_norm, jnp.square(delta_min))
+    return jnp.maximum(jnp.sqrt(squared_norm), delta_min)
+
+
+def weighted_step_values(
+    delta: Array, eligible: Array, poi_values: Array, weights: Array, coupling: int
+) -> Array:
+    """Per-POI value of one step for a weighted multiset of rovers.
+
+    Args:
+        delta: ``(n_pois, n_rovers) float32`` metric distances δ.
+        eligible: ``(n_pois, n_rovers) bool`` rover within r_obs of the POI, alive and taking part.
+        poi_values: ``(n_pois,)`` V_j.
+        weights: ``(n_rovers,)`` how many times each rover counts.
+        coupling: k, the observers a POI needs at once.
+
+    Returns:
+        ``(n_pois,)``: V_j / mean of the k smallest δ among the counted rovers (each rover
+        counted ``weights`` times), or 0 if fewer than k rovers are counted.
+    """
+    w = jnp.where(eligible, weights[None, :].astype(jnp.float32), 0.0)
+    masked = jnp.where(w > 0, delta, jnp.inf)
+    order = jnp.argsort(masked, axis=-1)
+    d_sorted = jnp.take_along_axis(masked, order, axis=-1)
+    w_sorted = jnp.take_along_axis(w, order, axis=-1)
+    before = jnp.cumsum(w_sorted, axis=-1) - w_sorted
+    take = jnp.clip(coupling - before, 0.0, w_sorted)
+    total = jnp.sum(jnp.where(take > 0, take * d_sorted, 0.0), axis=-1)
+    enough = jnp.sum(w, axis=-1) >= coupling
+    mean = jnp.where(enough, total / coupling, 1.0)
+    return jnp.where(enough, poi_values / mean, 0.0)
+
+
+def closed_form_step_values(
+    delta: Array, eligible: Array, poi_values: Array, coupling: int
+) -> tuple[Array, Array, Array]:
+    """G's, D's and P's per-POI values of one step from order statistics.
+
+    Args:
+        delta: ``(n_pois, n_rovers)`` metric distances δ.
+        eligible: ``(n_pois, n_rovers) bool`` rover within r_obs and alive.
+        poi_values: ``(n_pois,)`` V_j.
+        coupling: k.
+
+    Returns:
+        full: ``(n_pois,)`` the whole team's value; removed: ``(n_pois, n_rovers)`` the value with
+        rover i removed; alone: ``(n_pois, n_rovers)`` rover i alone with k treated as 1.
+    """
+    n_rovers = delta.shape[-1]
+    masked = jnp.where(eligible, delta, jnp.inf)
+    alone = jnp.where(eligible, poi_values[:, None] / jnp.where(eligible, delta, 1.0), 0.0)
+    if coupling == 1:
+        # the two smallest per POI: removing the best observer leaves the second best
+        if n_rovers >= 2:
+            neg_top, _ = jax.lax.top_k(-masked, 2)
+            s1, s2 = -neg_top[:, 0], -neg_top[:, 1]
+        else:
+            s1, s2 = masked[:, 0], jnp.full(masked.shape[:1], jnp.inf)
+        full = jnp.where(jnp.isfinite(s1), poi_values / jnp.where(jnp.isfinite(s1), s1, 1.0), 0.0)
+        rest = jnp.where(masked <= s1[:, None], s2[:, None], s1[:, None])
+        removed = jnp.where(
+            jnp.isfinite(rest), poi_values[:, None] / jnp.where(jnp.isfinite(rest), rest, 1.0), 0.0
+        )
+        return full, removed, alone
+    k = coupling
+    width = min(k + 1, n_rovers)
+    neg_top, _ = jax.lax.top_k(-masked, width)
+    smallest = -neg_top
+    if width < k + 1:
+        pad = jnp.full(smallest.shape[:1] + (k + 1 - width,), jnp.inf)
+        smallest = jnp.concatenate([smallest, pad], axis=-1)
+    kth = smallest[:, k - 1]
+    sum_k = jnp.sum(jnp.where(jnp.isfinite(smallest[:, :k]), smallest[:, :k], 0.0), axis=-1)
+    has_k = jnp.isfinite(kth)
+    full = jnp.where(has_k, poi_values * k / jnp.where(has_k, sum_k, 1.0), 0.0)
+    # removing a rover among the k smallest brings in the (k+1)-th
+    kplus = smallest[:, k]
+    has_kplus = jnp.isfinite(kplus)
+    swapped = sum_k[:, None] - jnp.where(jnp.isfinite(masked), masked, 0.0) + kplus[:, None]
+    among = masked <= kth[:, None]
+    removed_ok = jnp.where(among, has_kplus[:, None], has_k[:, None])
+    removed_sum = jnp.where(among, swapped, sum_k[:, None])
+    removed = jnp.where(
+        removed_ok, poi_values[:, None] * k / jnp.where(removed_ok, removed_sum, 1.0), 0.0
+    )
+    return full, removed, alone
+
+
+@struct.dataclass
+class RoverSummary:
+    """What a rover episode leaves for the credit layer (steps t = 1..T after each move).
+
+    Attributes:
+        delta: ``(T, n_pois, n_rovers)`` metric distances δ.
+        poi_distance: ``(T, n_pois, n_rovers)`` Euclidean rover–POI distances.
+        rover_distance: ``(T, n_rovers, n_rovers)`` Euclidean rover–rover distances.
+        alive: ``(T, n_rovers) bool`` rovers counting in the objective at step t.
+        poi_values: ``(n_pois,)`` V_j.
+        observation_radius, communication_radius, poi_sensing_radius: ``()`` r_obs, r_c, r_s.
+    """
+
+    delta: Array
+    poi_distance: Array
+    rover_distance: Array
+    alive: Array
+    poi_values: Array
+    observation_radius: Array
+    communication_radius: Array
+    poi_sensing_radius: Array
+
+
+@struct.dataclass
+class Participation:
+    """Who and what takes part: ``agents (T, n_rovers) bool`` and ``targets (T, n_pois) bool``."""
+
+    agents: Array
+    targets: Array
+
+
+def eligibility(summary: RoverSummary) -> Array:
+    """``(T, n_pois, n_rovers) bool``: rover alive and within r_obs of the POI at step t."""
+    within = summary.poi_distance <= summary.observation_radius
+    return within & summary.alive[:, None, :]
+
+
+def objective(
+    summary: RoverSummary,
+    agent_weights: Array,
+    participation: Participation | None = None,
+    coupling: int = 1,
+) -> Array:
+    """System objective G of an episode for the weighted team ``agent_weights (n_rovers,)``."""
+    eligible = eligibility(summary)
+    if participation is not None:
+        eligible = eligible & participation.agents[:, None, :] & participation.targets[:, :, None]
+    per_step = jax.vmap(weighted_step_values, in_axes=(0, 0, None, None, None))(
+        summary.delta, eligible, summary.poi_values, agent_weights, coupling
+    )
+    return jnp.sum(jnp.max(per_step, axis=0))
+
+
+def participation_of(summary: RoverSummary, viewer: Array) -> Participation:
+    """What rover ``viewer`` senses at each step: rovers within r_c (itself included), POIs within r_s."""
+    agents = summary.rover_distance[:, viewer, :] <= summary.communication_radius
+    agents = agents.at[:, viewer].set(True)
+    targets = summary.poi_distance[:, :, viewer] <= summary.poi_sensing_radius
+    return Participation(agents=agents, targets=targets)
+
+
+def closed_form_credit(summary: RoverSummary, coupling: int) -> tuple[Array, Array, Array]:
+    """Episodic G ``()``, D ``(n_rovers,)`` and P ``(n_rovers,)`` from order statistics.
+
+    For k = 1 this is the form of SPEC: each rover's best over the episode, then the two
+    smallest over rovers; for k ≥ 2 the per-step k + 1 smallest, then the best step.
+    """
+    eligible = eligibility(summary)
+    if coupling == 1:
+        best = jnp.min(jnp.where(eligible, summary.delta, jnp.inf), axis=0)  # (M, N)
+        full, removed, alone = closed_form_step_values(
+            best, jnp.isfinite(best), summary.poi_values, 1
+        )
+        g = jnp.sum(full)
+        return g, g - jnp.sum(removed, axis=0), jnp.sum(alone, axis=0)
+    full, removed, alone = jax.vmap(closed_form_step_values, in_axes=(0, 0, None, None))(
+        summary.delta, eligible, summary.poi_values, coupling
+    )
+    g = jnp.sum(jnp.max(full, axis=0))
+    return g, g - jnp.sum(jnp.max(removed, axis=0), axis=0), jnp.sum(jnp.max(alone, axis=0), axis=0)
