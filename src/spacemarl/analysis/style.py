@@ -13,7 +13,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from PIL import Image  # noqa: E402
 
-STYLE = {
+STYLE: dict[str, Any] = {
     "figure.dpi": 100,
     "axes.grid": True,
     "grid.alpha": 0.3,

@@ -1,0 +1,71 @@
+"""The thin Python driver that runs a jitted ``run`` in chunks with a progress bar."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import jax
+import numpy as np
+from tqdm.auto import tqdm
+
+ChunkFn = Callable[[Any, int], tuple[Any, Any]]
+Callback = Callable[[int, Any, Any], None]
+
+
+def check_finite(metrics: Any, where: str) -> None:
+    """Raise ``FloatingPointError`` naming the metric if any floating metric is NaN or inf."""
+    flat = jax.tree_util.tree_flatten_with_path(metrics)[0]
+    for path, leaf in flat:
+        arr = np.asarray(leaf)
+        if np.issubdtype(arr.dtype, np.floating) and not np.all(np.isfinite(arr)):
+            name = jax.tree_util.keystr(path)
+            raise FloatingPointError(f"{where}: metric {name} became NaN or inf; run stopped")
+
+
+def run_chunked(
+    run: ChunkFn,
+    state: Any,
+    total: int,
+    chunk: int,
+    *,
+    description: str = "training",
+    progress: bool = True,
+    on_chunk: Callback | None = None,
+    update_axis: int = 0,
+) -> tuple[Any, Any]:
+    """Call ``run(state, n)`` until ``total`` updates are done, ``chunk`` at a time.
+
+    Args:
+        run: jitted ``(state, n) -> (state, metrics stacked over n updates)`` (``n`` static).
+        state: the training state (possibly batched over seeds).
+        total: number of updates.
+        chunk: updates per call (the last call may be shorter).
+        description: progress-bar label.
+        progress: draw a progress bar on stderr.
+        on_chunk: ``on_chunk(done, state, metrics_of_chunk)`` after each chunk (logging,
+            checkpoints, evaluation).
+        update_axis: the axis along which ``run`` stacks updates (1 when vmapped over seeds).
+
+    Returns:
+        The final state and the metrics of all updates concatenated along ``update_axis``.
+    """
+    if total < 0 or chunk < 1:
+        raise ValueError(f"run_chunked: total = {total} must be ≥ 0 and chunk = {chunk} ≥ 1")
+    collected: list[Any] = []
+    done = 0
+    with tqdm(total=total, desc=description, disable=not progress, unit="upd", leave=True) as bar:
+        while done < total:
+            n = min(chunk, total - done)
+            state, metrics = run(state, n)
+            metrics = jax.device_get(metrics)
+            check_finite(metrics, f"{description} after {done + n} updates")
+            done += n
+            collected.append(metrics)
+            if on_chunk is not None:
+                on_chunk(done, state, metrics)
+            bar.update(n)
+    if not collected:
+        return state, None
+    merged = jax.tree_util.tree_map(lambda *xs: np.concatenate(xs, axis=update_axis), *collected)
+    return state, merged

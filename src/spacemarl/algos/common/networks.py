@@ -1,0 +1,88 @@
+"""Networks shared by the learners.
+
+:class:`FlatMLP` keeps its weights in one flat vector, which is what evolutionary learners
+mutate, cross and store by the thousand: a population is simply ``(P, num_params)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+
+from spacemarl.core.spaces import Box, Discrete, Space
+
+Array = jax.Array
+
+ACTIVATIONS = {
+    "sigmoid": jax.nn.sigmoid,
+    "tanh": jnp.tanh,
+    "relu": jax.nn.relu,
+}
+
+
+@dataclass(frozen=True)
+class FlatMLP:
+    """A fully connected network ``sizes[0] → … → sizes[-1]`` with a flat weight vector.
+
+    Attributes:
+        sizes: layer widths, input first (e.g. ``(8, 10, 2)``).
+        hidden_activation: ``sigmoid``, ``tanh`` or ``relu``.
+        output_activation: the same choices, or ``linear``.
+    """
+
+    sizes: tuple[int, ...]
+    hidden_activation: str = "sigmoid"
+    output_activation: str = "sigmoid"
+
+    def __post_init__(self) -> None:
+        if len(self.sizes) < 2 or any(int(s) < 1 for s in self.sizes):
+            raise ValueError(f"FlatMLP.sizes = {self.sizes!r}: need ≥ 2 positive layer widths")
+        for name in ("hidden_activation", "output_activation"):
+            value = getattr(self, name)
+            allowed = (*ACTIVATIONS, "linear") if name == "output_activation" else tuple(ACTIVATIONS)
+            if value not in allowed:
+                raise ValueError(f"FlatMLP.{name} = {value!r} is not allowed; expected one of {allowed}")
+
+    @property
+    def num_params(self) -> int:
+        """Length of the flat weight vector."""
+        return sum(a * b + b for a, b in zip(self.sizes[:-1], self.sizes[1:], strict=True))
+
+    def init(self, key: Array, std: float = 1.0) -> Array:
+        """``(num_params,)`` weights drawn from N(0, std²)."""
+        return std * jax.random.normal(key, (self.num_params,), jnp.float32)
+
+    def apply(self, theta: Array, x: Array) -> Array:
+        """Forward pass: ``theta (num_params,)``, ``x (…, sizes[0])`` → ``(…, sizes[-1])``."""
+        offset = 0
+        h = x
+        n_layers = len(self.sizes) - 1
+        for layer, (a, b) in enumerate(zip(self.sizes[:-1], self.sizes[1:], strict=True)):
+            w = theta[offset : offset + a * b].reshape(a, b)
+            offset += a * b
+            bias = theta[offset : offset + b]
+            offset += b
+            h = h @ w + bias
+            name = self.hidden_activation if layer < n_layers - 1 else self.output_activation
+            if name != "linear":
+                h = ACTIVATIONS[name](h)
+        return h
+
+
+def output_to_action(output: Array, spec: Space, activation: str) -> Array:
+    """Map network outputs ``(…, out_dim)`` to actions of ``spec``.
+
+    A bounded Box takes a sigmoid output to ``low + (high − low)·σ`` (SPEC: ``2σ − 1`` for
+    ``[−1, 1]``), a tanh output to the same interval linearly; a Discrete spec takes the argmax.
+    """
+    if isinstance(spec, Discrete):
+        return jnp.argmax(output, axis=-1).astype(jnp.int32)
+    if isinstance(spec, Box):
+        if activation == "sigmoid":
+            return spec.low + (spec.high - spec.low) * output
+        if activation == "tanh":
+            return spec.low + (spec.high - spec.low) * (output + 1.0) / 2.0
+        return jnp.clip(output, spec.low, spec.high)
+    raise TypeError(f"output_to_action: unsupported action spec {spec!r}")

@@ -1,0 +1,82 @@
+"""Episode rollouts shared by the learners (pure JAX, jit/vmap safe)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from spacemarl.core.env import MultiAgentEnv
+
+Array = jax.Array
+TeamPolicy = Callable[[Array, Array], Array]  # (obs (N, obs_dim), key) -> actions (N, …)
+
+
+@struct.dataclass
+class EpisodeResult:
+    """One episode's totals.
+
+    Attributes:
+        returns: ``(n_agents,)`` undiscounted sum of rewards until the episode ended.
+        length: ``() int32`` steps until it ended.
+        info: the environment's metrics at the episode's last step.
+    """
+
+    returns: Array
+    length: Array
+    info: Any
+
+
+def run_episode(
+    env: MultiAgentEnv[Any, Any], params: Any, policy: TeamPolicy, key: Array
+) -> EpisodeResult:
+    """Play one episode of at most ``env.max_steps`` steps with ``policy``.
+
+    The scan always runs ``max_steps`` steps; rewards after the episode's end (an early
+    termination followed by auto-reset) are masked out, and ``info`` is the ending step's.
+    """
+    key_reset, key_run = jax.random.split(key)
+    state, ts = env.reset(key_reset, params)
+    zeros = jnp.zeros((env.num_agents,), jnp.float32)
+
+    def body(carry: Any, k: Array) -> tuple[Any, None]:
+        state, ts, returns, length, done, info = carry
+        k_act, k_step = jax.random.split(k)
+        actions = policy(ts.obs, k_act)
+        state, ts_next = env.step(k_step, state, actions, params)
+        live = ~done
+        returns = returns + jnp.where(live, ts_next.reward, 0.0)
+        length = length + live.astype(jnp.int32)
+        info = jax.tree_util.tree_map(lambda new, old: jnp.where(live, new, old), ts_next.info, info)
+        return (state, ts_next, returns, length, done | ts_next.done, info), None
+
+    carry = (state, ts, zeros, jnp.int32(0), jnp.asarray(False), ts.info)
+    (_, _, returns, length, _, info), _ = jax.lax.scan(
+        body, carry, jax.random.split(key_run, env.max_steps)
+    )
+    return EpisodeResult(returns=returns, length=length, info=info)
+
+
+def record_episode(
+    env: MultiAgentEnv[Any, Any], params: Any, policy: TeamPolicy, key: Array
+) -> tuple[Any, Any]:
+    """States ``(max_steps + 1, …)`` and time steps ``(max_steps, …)`` of one episode.
+
+    Uses ``step_env`` (no auto-reset), so the last states are those of the ending episode;
+    steps after an early termination repeat the environment's own continuation.
+    """
+    key_reset, key_run = jax.random.split(key)
+    state, ts = env.reset(key_reset, params)
+
+    def body(carry: Any, k: Array) -> tuple[Any, Any]:
+        state, ts = carry
+        k_act, k_step = jax.random.split(k)
+        state, ts = env.step_env(k_step, state, policy(ts.obs, k_act), params)
+        return (state, ts), (state, ts)
+
+    _, (states, steps) = jax.lax.scan(body, (state, ts), jax.random.split(key_run, env.max_steps))
+    states = jax.tree_util.tree_map(lambda s0, s: jnp.concatenate([s0[None], s]), state, states)
+    return states, steps

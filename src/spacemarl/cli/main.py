@@ -1,0 +1,243 @@
+"""The ``spacemarl`` command: envs, train, eval, render, reproduce, bench."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import jax
+import numpy as np
+
+from spacemarl.cli.options import add_config_arguments, config_from_args
+from spacemarl.core.params import param, validate_fields
+
+
+@dataclass(frozen=True)
+class TrainOptions:
+    """What to train and where to write it."""
+
+    env: str = param("rover-v0", "registered environment id")
+    preset: str = param("paper-fig4", "named scenario of the environment")
+    reward: str = param(
+        "difference",
+        "reward structure",
+        choices=("global", "local", "difference", "difference_po", "dpp"),
+    )
+    seeds: int = param(4, "seeds trained at once (vmapped)", low=1)
+    generations: int = param(200, "CCEA generations", low=1)
+    chunk: int = param(25, "generations per jitted call (progress, metrics)", low=1)
+    seed: int = param(0, "base seed", low=0)
+    out: str = param("runs/train", "output folder (a timestamped run folder is made inside)")
+
+    def __post_init__(self) -> None:
+        validate_fields(self)
+
+
+def _cmd_envs(args: argparse.Namespace) -> int:
+    from spacemarl.core.registry import registered
+
+    for entry in registered():
+        presets = ", ".join(p + (" (default)" if p == entry.default_preset else "") for p in entry.presets)
+        print(f"{entry.env_id:<14} {entry.description}\n{'':<14} presets: {presets}")
+    return 0
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    from spacemarl.algos.ccea import CCEAConfig
+    from spacemarl.experiments.training import TrainSpec, evaluate_teams, save_policies, train
+
+    options = config_from_args(args, TrainOptions)
+    config = config_from_args(args, CCEAConfig)
+    spec = TrainSpec(
+        env_id=options.env,
+        preset=options.preset,
+        overrides={"reward": options.reward},
+        config=config,
+        seeds=options.seeds,
+        generations=options.generations,
+        chunk=options.chunk,
+        seed=options.seed,
+    )
+    run_dir = Path(options.out) / time.strftime("%Y%m%d-%H%M%S")
+    result = train(spec, progress=not args.no_progress)
+    save_policies(run_dir, options.reward, result)
+    finals = evaluate_teams(result.algo, result.params, result.champion_teams())
+    curve = np.asarray(result.metrics.champion_objective)
+    metrics = {"final_G": finals.tolist(), "champion_G_per_generation": curve.tolist()}
+    (run_dir / "metrics.json").write_text(json.dumps(metrics))
+    print(f"run folder: {run_dir}")
+    print(f"final G per seed: {np.round(finals, 3).tolist()} (mean {finals.mean():.3f})")
+    return 0
+
+
+def _cmd_eval(args: argparse.Namespace) -> int:
+    from spacemarl.experiments.training import evaluate_teams, find_policies, load_policies
+
+    for path in find_policies(args.run_dir):
+        loaded = load_policies(path)
+        finals = evaluate_teams(loaded.algo, loaded.params, loaded.teams)
+        print(
+            f"{loaded.name:<14} G per seed {np.round(finals, 3).tolist()}  "
+            f"mean {finals.mean():.3f}  best {finals.max():.3f}"
+        )
+    return 0
+
+
+def _cmd_render(args: argparse.Namespace) -> int:
+    from spacemarl.analysis.style import save_gif
+
+    target = Path(args.target)
+    if target.is_dir():
+        from spacemarl.experiments.training import (
+            evaluate_teams,
+            find_policies,
+            load_policies,
+            record_team,
+        )
+
+        paths = find_policies(target)
+        if args.policy not in ("heuristic", "random"):
+            paths = [p for p in paths if p.stem == args.policy]
+            if not paths:
+                raise SystemExit(f"render: no policy named {args.policy!r} in {target}")
+        loaded = load_policies(paths[0])
+        finals = evaluate_teams(loaded.algo, loaded.params, loaded.teams)
+        best = int(np.argmax(finals))
+        states = record_team(loaded.algo, loaded.params, loaded.teams[best], seed=args.seed)
+        frames = [loaded.env.render_history(states[: t + 1], loaded.params)
+                  for t in range(len(states))] if hasattr(loaded.env, "render_history") else [
+            _frame(loaded.env, loaded.params, states, t) for t in range(len(states))]
+        out = args.out or str(target / "figures" / f"{loaded.name}.gif")
+        print(save_gif(frames, out))
+        return 0
+    from spacemarl.core.registry import make
+
+    env, params = make(args.target, args.preset)
+    states = _scripted_episode(env, params, args.policy, args.seed)
+    frames = [_frame(env, params, states, t) for t in range(len(states))]
+    print(save_gif(frames, args.out or f"{env.name}_{args.policy}.gif"))
+    return 0
+
+
+def _frame(env: Any, params: Any, states: list[Any], t: int) -> np.ndarray:
+    from spacemarl.envs.rover.render import render_frame
+
+    if env.name == "rover":
+        return render_frame(env, params, states[: t + 1])
+    return np.asarray(env.render(states[t], params))
+
+
+def _scripted_episode(env: Any, params: Any, policy: str, seed: int) -> list[Any]:
+    from spacemarl.envs.rover.heuristics import heuristic_policy, random_policy
+
+    if policy not in ("heuristic", "random"):
+        raise SystemExit(f"render: --policy must be heuristic or random for an environment id, got {policy!r}")
+    key = jax.random.PRNGKey(seed)
+    state, ts = env.reset(key, params)
+    step = jax.jit(env.step_env)
+    act = jax.jit(lambda s, k: heuristic_policy(env, s, params) if policy == "heuristic" else random_policy(env, k))
+    states = [state]
+    for _ in range(env.max_steps):
+        key, k_act, k_step = jax.random.split(key, 3)
+        state, ts = step(k_step, state, act(state, k_act), params)
+        states.append(state)
+    return states
+
+
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from spacemarl.experiments import REPRODUCTIONS
+
+    if args.name not in REPRODUCTIONS:
+        raise SystemExit(f"reproduce: unknown reproduction {args.name!r}; available: {sorted(REPRODUCTIONS)}")
+    size = "quick" if args.quick else args.size
+    outcome = REPRODUCTIONS[args.name].run(size, args.out, progress=not args.no_progress, command=sys.argv)
+    print(f"report: {outcome.run_dir / 'report.md'}")
+    for row in outcome.claims:
+        status = "holds" if row["holds"] else "does not hold"
+        print(
+            f"  {row['claim']:<10} {row['mean_difference']:+.3f} "
+            f"[{row['ci_low']:+.3f}, {row['ci_high']:+.3f}]  {status}"
+        )
+    return 0
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from spacemarl import bench
+
+    batches = tuple(int(b) for b in args.batches.split(","))
+    result = bench.bench_env(
+        args.env, preset=args.preset, batches=batches, steps=args.steps, repeats=args.repeats
+    )
+    print(bench.format_table(result))
+    print(f"saved: {bench.save_result(result, args.results)}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``spacemarl`` command."""
+    from spacemarl.algos.ccea import CCEAConfig
+
+    parser = argparse.ArgumentParser(prog="spacemarl", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    sub.add_parser("envs", help="list registered environments and presets").set_defaults(func=_cmd_envs)
+
+    p_train = sub.add_parser("train", help="train CCEA teams (seeds vmapped)")
+    add_config_arguments(p_train, TrainOptions)
+    add_config_arguments(p_train, CCEAConfig)
+    p_train.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p_train.set_defaults(func=_cmd_train)
+
+    p_eval = sub.add_parser("eval", help="evaluate the policies saved in a run folder")
+    p_eval.add_argument("run_dir", help="a run folder holding policies/*.json")
+    p_eval.set_defaults(func=_cmd_eval)
+
+    p_render = sub.add_parser("render", help="render an episode to GIF (ENV id or RUN folder)")
+    p_render.add_argument("target", help="environment id (e.g. rover-v0) or a run folder")
+    p_render.add_argument("--preset", default=None, help="preset of the environment (default: its default)")
+    p_render.add_argument("--policy", default="heuristic",
+                          help="heuristic | random for an env id; a policy name (e.g. difference) for a run")
+    p_render.add_argument("--out", default=None, help="output GIF path")
+    p_render.add_argument("--seed", type=int, default=0, help="episode seed (default: 0)")
+    p_render.set_defaults(func=_cmd_render)
+
+    p_rep = sub.add_parser("reproduce", help="run a reproduction and write its report folder")
+    p_rep.add_argument("name", help="reproduction name, e.g. rover-rewards")
+    p_rep.add_argument("--size", default="quick", choices=("smoke", "quick", "medium", "full"),
+                       help="run size (default: quick)")
+    p_rep.add_argument("--quick", action="store_true", help="same as --size quick")
+    p_rep.add_argument("--out", default="runs", help="output root (default: runs)")
+    p_rep.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p_rep.set_defaults(func=_cmd_reproduce)
+
+    p_bench = sub.add_parser("bench", help="benchmarks")
+    bench_sub = p_bench.add_subparsers(dest="bench_command", required=True)
+    p_benv = bench_sub.add_parser("env", help="environment throughput and peak memory")
+    p_benv.add_argument("env", help="environment id, e.g. rover-v0")
+    p_benv.add_argument("--preset", default=None, help="preset (default: the environment's default)")
+    p_benv.add_argument("--batches", default="1,64,1024,8192", help="comma-separated batch sizes")
+    p_benv.add_argument("--steps", type=int, default=100, help="rollout length (default: 100)")
+    p_benv.add_argument("--repeats", type=int, default=3, help="timed repeats (default: 3)")
+    p_benv.add_argument("--results", default="benchmarks/results", help="JSON output folder")
+    p_benv.set_defaults(func=_cmd_bench)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``spacemarl`` command."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args))
+    except (ValueError, KeyError, FileNotFoundError) as err:
+        print(f"spacemarl {args.command}: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,477 @@
+"""Rover credit (G, P, D, D(PO), D++) against the plain-NumPy reference of SPEC's equations.
+
+Scenarios use dyadic coordinates (multiples of 1/8), so every squared distance and every sum of
+a few δ's is exact in float32 and the float32 implementation and the float64 reference make the
+same comparisons (radius edges, ties, the k smallest); only the final divisions round.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from functools import cache
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import reference_rover as ref
+
+from spacemarl import credit
+from spacemarl.credit.structures import counterfactuals, credit_from_values
+from spacemarl.envs.rover import RoverEnv, make_rover
+from spacemarl.envs.rover.objective import closed_form_credit
+
+STRUCTURES = ("global", "local", "difference", "difference_po", "dpp")
+INF = math.inf
+RTOL, ATOL = 1e-5, 1e-4
+
+
+@dataclasses.dataclass(frozen=True)
+class Config:
+    n: int
+    m: int
+    t: int
+    k: int
+    metric: str = "squared"
+    delta_min: float = 1.0
+
+    def __str__(self) -> str:
+        return f"N{self.n}-M{self.m}-T{self.t}-k{self.k}-{self.metric}"
+
+
+CONFIGS = (
+    Config(4, 3, 5, 1),
+    Config(4, 3, 5, 1, "linear", 0.5),
+    Config(4, 3, 5, 2),
+    Config(5, 3, 4, 3),
+    Config(2, 2, 3, 2),
+    Config(3, 2, 4, 3, "linear", 1.0),
+    Config(1, 2, 3, 1),
+)
+
+
+@cache
+def compiled(cfg: Config):
+    """One jitted function per shape: every structure's generic credit plus the closed form."""
+    env = RoverEnv(
+        n_rovers=cfg.n,
+        n_pois=cfg.m,
+        max_steps=cfg.t,
+        coupling=cfg.k,
+        distance_metric=cfg.metric,
+        reward="global",
+    )
+
+    @jax.jit
+    def run(positions, alive, poi_positions, poi_values, params):
+        summary = env.summary(positions, alive, poi_positions, poi_values, params)
+        out = {
+            s: credit.episodic_credit(
+                s, env.objective, summary, cfg.n, env.participation, env.local_objective
+            )
+            for s in STRUCTURES
+        }
+        g, d, p = closed_form_credit(summary, cfg.k)
+        out["closed_g"], out["closed_d"], out["closed_p"] = g, d, p
+        removed = 1 - jnp.eye(cfg.n, dtype=jnp.int32)
+        out["g_full"] = env.objective(summary, jnp.ones((cfg.n,), jnp.int32))
+        out["g_without"] = jax.vmap(lambda w: env.objective(summary, w))(removed)
+        return out
+
+    return env, run
+
+
+def grid(rng: np.random.Generator, shape: tuple[int, ...], extent: float = 12.0) -> np.ndarray:
+    """Dyadic coordinates: multiples of 1/8 in [0, extent]."""
+    return rng.integers(0, int(extent * 8) + 1, shape) / 8.0
+
+
+def make_scenario(cfg: Config, seed: int) -> dict:
+    """A random episode with ties, radius edges and dead rovers depending on the seed."""
+    rng = np.random.default_rng(seed)
+    n, m, t = cfg.n, cfg.m, cfg.t
+    positions = grid(rng, (t, n, 2))
+    pois = grid(rng, (m, 2), 10.0) + 1.0
+    values = rng.integers(1, 9, m) / 2.0
+    kind = seed % 6
+    alive = np.ones((t, n), bool)
+    if kind in (1, 4):
+        alive = rng.random((t, n)) > 0.25
+    elif kind == 5:  # monotone failures: once dead, dead
+        fail = rng.integers(1, t + 2, n)
+        alive = np.arange(t)[:, None] < fail[None, :] - 1
+    r_obs = (INF, 5.0, 2.5, 6.25)[seed % 4]
+    r_c = (INF, 3.0, 0.0, 5.0, 1.25)[seed % 5]
+    r_s = (INF, INF, 5.0)[seed % 3]
+    if n >= 2 and kind in (0, 3):
+        # exact ties: rover 1 follows rover 0's trajectory, or mirrors it about a POI
+        if seed % 2 == 0:
+            positions[:, 1] = positions[:, 0]
+        else:
+            positions[:, 1] = 2 * pois[0] - positions[:, 0]
+    if kind in (2, 3) and math.isfinite(r_obs):
+        # radius edges: a rover exactly r_obs from a POI (on an axis and on a 3-4-5 diagonal)
+        positions[0, 0] = pois[0] + np.array([r_obs, 0.0])
+        positions[t - 1, n - 1] = pois[m - 1] + np.array([3.0, 4.0]) * (r_obs / 5.0)
+        if n >= 2 and math.isfinite(r_c) and r_c > 0:
+            positions[1 % t, 1] = positions[1 % t, 0] + np.array([0.0, -r_c])
+    if kind == 4 and n >= 2:
+        alive[:, n - 1] = False  # one rover dead for the whole episode
+    return {
+        "positions": positions,
+        "alive": alive,
+        "pois": pois,
+        "values": values,
+        "r_obs": r_obs,
+        "r_c": r_c,
+        "r_s": r_s,
+    }
+
+
+def evaluate(cfg: Config, sc: dict) -> dict:
+    env, run = compiled(cfg)
+    params = env.make_params(
+        observation_radius=sc["r_obs"],
+        communication_radius=sc["r_c"],
+        poi_sensing_radius=sc["r_s"],
+        delta_min=cfg.delta_min,
+        poi_positions=sc["pois"],
+        poi_values=sc["values"],
+    )
+    out = run(
+        jnp.asarray(sc["positions"], jnp.float32),
+        jnp.asarray(sc["alive"]),
+        jnp.asarray(sc["pois"], jnp.float32),
+        jnp.asarray(sc["values"], jnp.float32),
+        params,
+    )
+    return {key: np.asarray(v, np.float64) for key, v in out.items()}
+
+
+def reference(cfg: Config, sc: dict) -> ref.Scenario:
+    return ref.Scenario(
+        sc["positions"],
+        sc["alive"],
+        sc["pois"],
+        sc["values"],
+        coupling=cfg.k,
+        r_obs=sc["r_obs"],
+        r_c=sc["r_c"],
+        r_s=sc["r_s"],
+        metric=cfg.metric,
+        delta_min=cfg.delta_min,
+    )
+
+
+SEEDS = range(24)
+
+
+# -- the reference against hand calculations ---------------------------------------------
+def hand_scenario(k: int) -> ref.Scenario:
+    """POI of value 4 at (5, 5); rover A at distance 1 (δ = 1), rover B at distance 2 (δ = 4)."""
+    positions = np.array([[[5.0, 6.0], [7.0, 5.0]]])  # (T=1, N=2, 2)
+    return ref.Scenario(positions, np.ones((1, 2), bool), [[5.0, 5.0]], [4.0], coupling=k)
+
+
+def test_reference_hand_worked_loose():
+    sc = hand_scenario(1)
+    assert ref.G(sc) == pytest.approx(4.0)
+    assert ref.credit(sc, "difference") == pytest.approx([3.0, 0.0])
+    assert ref.credit(sc, "local") == pytest.approx([4.0, 1.0])
+    assert ref.credit(sc, "dpp") == pytest.approx([3.0, 0.0])  # k = 1: D++ never beats D here
+
+
+def test_reference_hand_worked_coupled():
+    sc = hand_scenario(2)
+    assert ref.G(sc) == pytest.approx(4.0 / 2.5)  # V / mean(1, 4)
+    assert ref.credit(sc, "difference") == pytest.approx([1.6, 1.6])  # alone: not observed
+    assert ref.credit(sc, "local") == pytest.approx([4.0, 1.0])  # k treated as 1
+    # D++_A(1) = G(A, A, B) − G = 4/1 − 1.6 = 2.4 > D_A; D++_B(1) = G(A, B, B) − G = 0 ≤ D_B
+    assert ref.D_pp_n(sc, 0, 1) == pytest.approx(2.4)
+    assert ref.D_pp_n(sc, 1, 1) == pytest.approx(0.0)
+    assert ref.credit(sc, "dpp") == pytest.approx([2.4, 1.6])
+
+
+def test_reference_dead_rover_counts_nowhere():
+    sc = hand_scenario(1)
+    sc.alive[0, 0] = False
+    assert ref.G(sc) == pytest.approx(1.0)
+    assert ref.credit(sc, "difference") == pytest.approx([0.0, 1.0])
+    assert ref.credit(sc, "local") == pytest.approx([0.0, 1.0])
+
+
+def test_reference_loose_matches_spec_literal_form():
+    for seed in range(30):
+        cfg = CONFIGS[seed % 2]
+        sc = reference(cfg, make_scenario(cfg, seed))
+        assert ref.G(sc) == pytest.approx(ref.g_loose_literal(sc), rel=1e-12, abs=1e-12)
+
+
+@pytest.mark.parametrize("k", [1, 2])
+def test_hand_worked_against_spacemarl(k):
+    cfg = Config(2, 1, 1, k)
+    env, run = compiled(cfg)
+    sc = {
+        "positions": np.array([[[5.0, 6.0], [7.0, 5.0]]]),
+        "alive": np.ones((1, 2), bool),
+        "pois": np.array([[5.0, 5.0]]),
+        "values": np.array([4.0]),
+        "r_obs": INF,
+        "r_c": INF,
+        "r_s": INF,
+    }
+    out = evaluate(cfg, sc)
+    if k == 1:
+        want = {"global": [4, 4], "local": [4, 1], "difference": [3, 0], "dpp": [3, 0]}
+    else:
+        want = {"global": [1.6, 1.6], "local": [4, 1], "difference": [1.6, 1.6], "dpp": [2.4, 1.6]}
+    for s, v in want.items():
+        np.testing.assert_allclose(out[s], v, rtol=1e-6, err_msg=s)
+    np.testing.assert_allclose(out["difference_po"], out["difference"], rtol=1e-6)
+
+
+# -- spacemarl against the reference on random scenarios ---------------------------------
+@pytest.mark.parametrize("cfg", CONFIGS, ids=str)
+def test_generic_credit_matches_reference(cfg):
+    failures = []
+    nonzero = dict.fromkeys(STRUCTURES, 0)
+    for seed in SEEDS:
+        sc = make_scenario(cfg, seed)
+        got = evaluate(cfg, sc)
+        rs = reference(cfg, sc)
+        for s in STRUCTURES:
+            want = ref.credit(rs, s)
+            nonzero[s] += int(np.any(np.abs(want) > 1e-9))
+            if not np.allclose(got[s], want, rtol=RTOL, atol=ATOL):
+                failures.append(f"seed {seed} {s}: spacemarl {got[s]} reference {want}")
+    assert not failures, "\n".join(failures)
+    # the scenarios are not degenerate: every structure pays something somewhere
+    for s in STRUCTURES:
+        assert nonzero[s] >= len(SEEDS) // 3, (s, nonzero[s])
+
+
+@pytest.mark.parametrize("cfg", CONFIGS, ids=str)
+def test_closed_form_matches_generic_and_identities(cfg):
+    for seed in SEEDS:
+        sc = make_scenario(cfg, seed)
+        got = evaluate(cfg, sc)
+        rs = reference(cfg, sc)
+        g = ref.G(rs)
+        np.testing.assert_allclose(got["closed_g"], g, rtol=RTOL, atol=ATOL)
+        np.testing.assert_allclose(got["g_full"], g, rtol=RTOL, atol=ATOL)
+        np.testing.assert_allclose(got["global"], np.full(cfg.n, g), rtol=RTOL, atol=ATOL)
+        np.testing.assert_allclose(got["closed_g"], got["global"][0], rtol=RTOL, atol=ATOL)
+        np.testing.assert_allclose(got["closed_d"], got["difference"], rtol=RTOL, atol=ATOL)
+        np.testing.assert_allclose(got["closed_p"], got["local"], rtol=RTOL, atol=ATOL)
+        # D_i = G(z) − G(z_−i), with G(z_−i) the objective with rover i's weight 0
+        np.testing.assert_allclose(
+            got["difference"], got["g_full"] - got["g_without"], rtol=RTOL, atol=ATOL
+        )
+        without = [ref.G_without(rs, i) for i in range(cfg.n)]
+        np.testing.assert_allclose(got["g_without"], without, rtol=RTOL, atol=ATOL)
+        # D ≥ 0 and G ≥ every G(z_−i) (removing a rover never helps, for any k)
+        assert np.all(got["difference"] >= -ATOL)
+
+
+def distinct_positions(rng: np.random.Generator, t: int, n: int) -> np.ndarray:
+    cells = np.stack([rng.choice(97 * 97, n, replace=False) for _ in range(t)])
+    return np.stack([cells // 97, cells % 97], -1) / 8.0
+
+
+@pytest.mark.parametrize("cfg", [c for c in CONFIGS if c.k == 1], ids=str)
+def test_difference_po_limits(cfg):
+    """k = 1, r_s = ∞: D(PO) → P as r_c → 0 and → D as r_c → ∞ (and any r_c ≥ the diameter)."""
+    for seed in range(12):
+        rng = np.random.default_rng(1000 + seed)
+        sc = make_scenario(cfg, seed)
+        sc["positions"] = distinct_positions(rng, cfg.t, cfg.n)
+        sc["r_s"] = INF
+        small = evaluate(cfg, {**sc, "r_c": 0.0})
+        np.testing.assert_allclose(small["difference_po"], small["local"], rtol=RTOL, atol=ATOL)
+        for r_c in (INF, 20.0):  # 20 > the diagonal of the 12 × 12 square
+            big = evaluate(cfg, {**sc, "r_c": r_c})
+            np.testing.assert_allclose(big["difference_po"], big["difference"], rtol=RTOL, atol=ATOL)
+        rs = reference(cfg, {**sc, "r_c": 0.0})
+        np.testing.assert_allclose(ref.credit(rs, "difference_po"), ref.credit(rs, "local"))
+        rs = reference(cfg, {**sc, "r_c": INF})
+        np.testing.assert_allclose(ref.credit(rs, "difference_po"), ref.credit(rs, "difference"))
+
+
+def test_po_differs_from_d_at_moderate_radius():
+    """The limits above are not vacuous: at a moderate r_c D(PO) differs from both P and D."""
+    cfg = CONFIGS[0]
+    differs_p = differs_d = 0
+    for seed in range(12):
+        sc = make_scenario(cfg, seed)
+        sc["r_c"], sc["r_s"], sc["r_obs"] = 3.0, INF, INF
+        got = evaluate(cfg, sc)
+        differs_p += not np.allclose(got["difference_po"], got["local"])
+        differs_d += not np.allclose(got["difference_po"], got["difference"])
+    assert differs_p > 0 and differs_d > 0
+
+
+def test_coupling_needs_k_rovers_at_once():
+    """Tight coupling counts rovers at the same step: k rovers at different steps observe nothing."""
+    cfg = Config(3, 1, 3, 2)
+    positions = np.full((3, 3, 2), 11.0)
+    for t in range(3):
+        positions[t, t] = [5.0, 5.0]  # one rover near the POI per step
+    sc = {
+        "positions": positions,
+        "alive": np.ones((3, 3), bool),
+        "pois": np.array([[5.0, 5.5]]),
+        "values": np.array([3.0]),
+        "r_obs": 2.0,
+        "r_c": INF,
+        "r_s": INF,
+    }
+    got = evaluate(cfg, sc)
+    np.testing.assert_allclose(got["global"], 0.0)
+    np.testing.assert_allclose(got["difference"], 0.0)
+    np.testing.assert_allclose(got["local"], 3.0)  # P: k treated as 1, δ = δ_min² = 1
+    positions[1, 0] = [5.0, 6.0]  # now two rovers at step 2 (δ = 1 and 0.25 → 1)
+    got = evaluate(cfg, {**sc, "positions": positions})
+    np.testing.assert_allclose(got["global"], 3.0)
+    np.testing.assert_allclose(got["difference"], [3.0, 3.0, 0.0])
+
+
+# -- per-step rewards from a real rollout -------------------------------------------------
+ROLLOUT_CASES = {
+    "paper-fig4": {"max_steps": 6, "communication_radius": 3.0, "failure_prob": 0.3},
+    "coupled": {
+        "max_steps": 8,
+        "observation_radius": 10.0,
+        "communication_radius": 6.0,
+        "poi_sensing_radius": 12.0,
+        "start_radius": 8.0,
+        "failure_prob": 0.3,
+    },
+}
+
+
+@cache
+def rollout_fn(preset: str, structure: str):
+    env, params = make_rover(preset, reward=structure, **ROLLOUT_CASES[preset])
+
+    @jax.jit
+    def run(key, actions):
+        state, _ = env.reset(key, params)
+
+        def body(state, inp):
+            t, a = inp
+            state, ts = env.step_env(jax.random.fold_in(key, t), state, a, params)
+            out = (state.positions, state.alive, ts.reward, ts.info.credit, ts.info.objective)
+            return state, out
+
+        steps = jnp.arange(env.max_steps)
+        final, out = jax.lax.scan(body, state, (steps, actions))
+        return final, out
+
+    return env, params, run
+
+
+@pytest.mark.parametrize("preset", list(ROLLOUT_CASES))
+@pytest.mark.parametrize("structure", STRUCTURES)
+def test_rollout_rewards_telescope_to_episodic_credit(preset, structure):
+    env, params, run = rollout_fn(preset, structure)
+    n, t = env.num_agents, env.max_steps
+    for seed in range(2):
+        rng = np.random.default_rng(seed)
+        actions = jnp.asarray(rng.uniform(-1.5, 1.5, (t, n, 2)), jnp.float32)
+        final, (positions, alive, reward, info_credit, objective) = run(
+            jax.random.PRNGKey(seed), actions
+        )
+        summary = env.summary(positions, alive, final.poi_positions, final.poi_values, params)
+        episodic = np.asarray(
+            credit.episodic_credit(
+                structure, env.objective, summary, n, env.participation, env.local_objective
+            )
+        )
+        total = np.asarray(reward).sum(0)
+        np.testing.assert_allclose(total, episodic, rtol=RTOL, atol=ATOL)
+        np.testing.assert_allclose(np.asarray(info_credit)[-1], episodic, rtol=RTOL, atol=ATOL)
+        # every step against the reference's running objective
+        rs = ref.Scenario(
+            np.asarray(positions),
+            np.asarray(alive),
+            np.asarray(final.poi_positions),
+            np.asarray(final.poi_values),
+            coupling=env.coupling,
+            r_obs=float(params.observation_radius),
+            r_c=float(params.communication_radius),
+            r_s=float(params.poi_sensing_radius),
+        )
+        want = ref.per_step_rewards(rs, structure)
+        np.testing.assert_allclose(np.asarray(reward), want, rtol=RTOL, atol=ATOL)
+        np.testing.assert_allclose(
+            np.asarray(objective), [ref.G(rs.prefix(s + 1)) for s in range(t)], rtol=RTOL, atol=ATOL
+        )
+        if seed == 0:
+            assert np.abs(episodic).max() > 0, "degenerate rollout: nobody scored"
+            assert not np.asarray(alive).all(), "failure_prob 0.3 left every rover alive"
+
+
+@pytest.mark.parametrize("structure", STRUCTURES)
+def test_per_step_from_running_telescopes(structure):
+    n = 4
+    weights, _, _ = counterfactuals(structure, n)
+    rng = np.random.default_rng(7)
+    running = jnp.asarray(np.maximum.accumulate(rng.uniform(0, 5, (6, len(weights))), 0))
+    rewards = np.asarray(credit.per_step_from_running(structure, running, n))
+    assert rewards.shape == (6, n)
+    cumulative = np.cumsum(rewards, 0)
+    for t in range(6):
+        np.testing.assert_allclose(
+            cumulative[t], np.asarray(credit_from_values(structure, running[t], n)), rtol=1e-5
+        )
+    np.testing.assert_allclose(
+        np.asarray(credit_from_values(structure, running[0], n)), rewards[0], rtol=1e-6
+    )
+
+
+@pytest.mark.parametrize("structure", STRUCTURES)
+def test_per_step_from_running_matches_env_rewards(structure):
+    """Running counterfactual values of the recorded trajectory give the env's per-step rewards."""
+    env, params, run = rollout_fn("coupled", structure)
+    n, t = env.num_agents, env.max_steps
+    rng = np.random.default_rng(3)
+    actions = jnp.asarray(rng.uniform(-1, 1, (t, n, 2)), jnp.float32)
+    final, (positions, alive, reward, _, _) = run(jax.random.PRNGKey(3), actions)
+    weights, viewer, local = counterfactuals(structure, n)
+    running = []
+    for s in range(t):
+        prefix_alive = alive & (jnp.arange(t) <= s)[:, None]
+        summary = env.summary(positions, prefix_alive, final.poi_positions, final.poi_values, params)
+        values = []
+        for w, v, lo in zip(weights, viewer, local, strict=True):
+            w = jnp.asarray(w)
+            if v >= 0:
+                values.append(env.objective(summary, w, env.participation(summary, jnp.int32(v))))
+            elif lo:
+                values.append(env.local_objective(summary, w))
+            else:
+                values.append(env.objective(summary, w))
+        running.append(jnp.stack(values))
+    rewards = credit.per_step_from_running(structure, jnp.stack(running), n)
+    np.testing.assert_allclose(np.asarray(rewards), np.asarray(reward), rtol=RTOL, atol=ATOL)
+
+
+def test_dpp_select_rule():
+    d = jnp.asarray([1.0, 1.0, 1.0, 2.0])
+    plus = jnp.asarray(
+        [
+            [0.5, 0.8, 0.9],  # top ≤ d → d
+            [0.5, 3.0, 1.5],  # first exceeding d is n = 2
+            [4.0, 2.0, 1.0],  # top = d exactly → d (not 4)
+            [1.0, 2.5, 2.1],  # first exceeding is n = 2 (n = 3 also exceeds)
+        ]
+    )
+    np.testing.assert_allclose(np.asarray(credit.dpp_select(d, plus)), [1.0, 3.0, 1.0, 2.5])
+
+
+def test_check_structure_rejects_unknown():
+    with pytest.raises(ValueError, match="'gee'"):
+        credit.check_structure("gee")
+    with pytest.raises(ValueError, match="difference_po"):
+        credit.counterfactuals("nope", 3)
