@@ -57,8 +57,7 @@ def _rollout(env, bounds, batch: int, steps: int, gen: torch.Generator) -> float
     t0 = time.perf_counter()
     for _ in range(steps):
         actions = [
-            low + span * torch.rand((batch, low.shape[0]), generator=gen)
-            for low, span in bounds
+            low + span * torch.rand((batch, low.shape[0]), generator=gen) for low, span in bounds
         ]
         env.step(actions)
     return time.perf_counter() - t0
@@ -80,8 +79,12 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--steps", type=int, default=100)
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--threads", type=int, default=os.cpu_count() or 1,
-                   help="torch.set_num_threads (default: machine core count)")
+    p.add_argument(
+        "--threads",
+        type=int,
+        default=os.cpu_count() or 1,
+        help="torch.set_num_threads (default: machine core count)",
+    )
     p.add_argument("--json", dest="json_out", default=None, help="write results here")
     args = p.parse_args(argv)
 
@@ -102,10 +105,7 @@ def main(argv: list[str] | None = None) -> dict:
         bounds = _action_bounds(env)
 
         _rollout(env, bounds, args.batch, args.steps, gen)  # warm-up
-        times = [
-            _rollout(env, bounds, args.batch, args.steps, gen)
-            for _ in range(args.repeats)
-        ]
+        times = [_rollout(env, bounds, args.batch, args.steps, gen) for _ in range(args.repeats)]
 
     rates = [args.batch * args.steps / t for t in times]
     result = {

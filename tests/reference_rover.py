@@ -20,7 +20,9 @@ INF = math.inf
 
 
 # -- distance metric --------------------------------------------------------------------------
-def delta(a: np.ndarray, b: np.ndarray, metric: str = "squared", delta_min: float = 1.0) -> np.ndarray:
+def delta(
+    a: np.ndarray, b: np.ndarray, metric: str = "squared", delta_min: float = 1.0
+) -> np.ndarray:
     """δ(a, b) = max(‖a − b‖², δ_min²) (squared) or max(‖a − b‖, δ_min) (linear), broadcast."""
     diff = np.asarray(a, np.float64) - np.asarray(b, np.float64)
     d2 = np.sum(diff * diff, axis=-1)
@@ -134,8 +136,12 @@ def g_loose_literal(sc: Scenario) -> float:
                 if not sc.alive[t, i]:
                     continue
                 if euclid(sc.poi_positions[j], sc.positions[t, i]) <= sc.r_obs:
-                    best = min(best, float(delta(sc.poi_positions[j], sc.positions[t, i], sc.metric,
-                                                 sc.delta_min)))
+                    best = min(
+                        best,
+                        float(
+                            delta(sc.poi_positions[j], sc.positions[t, i], sc.metric, sc.delta_min)
+                        ),
+                    )
         if math.isfinite(best):
             total += sc.poi_values[j] / best
     return total
@@ -175,8 +181,9 @@ def D_po(sc: Scenario, i: int) -> float:
     take[i] = np.ones(sc.t, bool)
     targets = euclid(sc.poi_positions[None, :, :], me[:, None, :]) <= sc.r_s  # (T, M)
     with_i = team_value(sc, ents, take_part=take, targets=targets)
-    without = team_value(sc, ents[:i] + ents[i + 1 :], take_part=take[:i] + take[i + 1 :],
-                         targets=targets)
+    without = team_value(
+        sc, ents[:i] + ents[i + 1 :], take_part=take[:i] + take[i + 1 :], targets=targets
+    )
     return with_i - without
 
 

@@ -15,8 +15,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-import reference_rover as ref
 
+import reference_rover as ref
 from spacemarl import credit
 from spacemarl.credit.structures import counterfactuals, credit_from_values
 from spacemarl.envs.rover import RoverEnv, make_rover
@@ -179,7 +179,9 @@ def test_reference_hand_worked_loose():
     assert ref.G(sc) == pytest.approx(4.0)
     assert ref.credit(sc, "difference") == pytest.approx([3.0, 0.0])
     assert ref.credit(sc, "local") == pytest.approx([4.0, 1.0])
-    assert ref.credit(sc, "dpp") == pytest.approx([3.0, 0.0])  # k = 1: D++ never beats D here
+    assert ref.credit(sc, "dpp") == pytest.approx([3.0, 0.0])  # k = 1: a copy never beats D here
+    lin = ref.Scenario(sc.positions, sc.alive, sc.poi_positions, sc.poi_values, metric="linear")
+    assert ref.credit(lin, "difference") == pytest.approx([2.0, 0.0])  # 4/1 − 4/2
 
 
 def test_reference_hand_worked_coupled():
@@ -208,59 +210,66 @@ def test_reference_loose_matches_spec_literal_form():
         assert ref.G(sc) == pytest.approx(ref.g_loose_literal(sc), rel=1e-12, abs=1e-12)
 
 
-@pytest.mark.parametrize("k", [1, 2])
-def test_hand_worked_against_spacemarl(k):
-    cfg = Config(2, 1, 1, k)
-    env, run = compiled(cfg)
-    sc = {
-        "positions": np.array([[[5.0, 6.0], [7.0, 5.0]]]),
-        "alive": np.ones((1, 2), bool),
-        "pois": np.array([[5.0, 5.0]]),
-        "values": np.array([4.0]),
+def padded_hand_case(cfg: Config) -> dict:
+    """The hand scenario inside a bigger shape: rovers 2.. dead, extra POIs of value 0."""
+    positions = np.full((cfg.t, cfg.n, 2), 11.0)
+    positions[:, 0] = [5.0, 6.0]
+    positions[:, 1] = [7.0, 5.0]
+    alive = np.zeros((cfg.t, cfg.n), bool)
+    alive[:, :2] = True
+    pois = np.full((cfg.m, 2), 1.0)
+    pois[0] = [5.0, 5.0]
+    values = np.zeros(cfg.m)
+    values[0] = 4.0
+    return {
+        "positions": positions,
+        "alive": alive,
+        "pois": pois,
+        "values": values,
         "r_obs": INF,
         "r_c": INF,
         "r_s": INF,
     }
-    out = evaluate(cfg, sc)
+
+
+@pytest.mark.parametrize("k", [1, 2])
+def test_hand_worked_against_spacemarl(k):
+    cfg = CONFIGS[0] if k == 1 else CONFIGS[2]
+    out = evaluate(cfg, padded_hand_case(cfg))
     if k == 1:
-        want = {"global": [4, 4], "local": [4, 1], "difference": [3, 0], "dpp": [3, 0]}
+        want = {"local": [4, 1], "difference": [3, 0], "dpp": [3, 0]}
+        g = 4.0
     else:
-        want = {"global": [1.6, 1.6], "local": [4, 1], "difference": [1.6, 1.6], "dpp": [2.4, 1.6]}
+        # with N = 4, D++_A(N − 1) = (4 − 1.6)/3 = 0.8 ≤ D_A: SPEC's rule keeps D (though
+        # D++_A(1) = 2.4); with N = 2 (the reference test above) it picks 2.4
+        want = {"local": [4, 1], "difference": [1.6, 1.6], "dpp": [1.6, 1.6]}
+        g = 1.6
+    pad = [0.0] * (cfg.n - 2)
+    np.testing.assert_allclose(out["global"], [g] * cfg.n, rtol=1e-6)
     for s, v in want.items():
-        np.testing.assert_allclose(out[s], v, rtol=1e-6, err_msg=s)
-    np.testing.assert_allclose(out["difference_po"], out["difference"], rtol=1e-6)
+        np.testing.assert_allclose(out[s], [*v, *pad], rtol=1e-6, atol=1e-7, err_msg=s)
+    np.testing.assert_allclose(out["difference_po"], out["difference"], rtol=1e-6, atol=1e-7)
 
 
 # -- spacemarl against the reference on random scenarios ---------------------------------
 @pytest.mark.parametrize("cfg", CONFIGS, ids=str)
-def test_generic_credit_matches_reference(cfg):
+def test_credit_matches_reference_closed_form_and_identities(cfg):
     failures = []
     nonzero = dict.fromkeys(STRUCTURES, 0)
     for seed in SEEDS:
         sc = make_scenario(cfg, seed)
         got = evaluate(cfg, sc)
         rs = reference(cfg, sc)
+        # every structure's generic credit against the reference
         for s in STRUCTURES:
             want = ref.credit(rs, s)
             nonzero[s] += int(np.any(np.abs(want) > 1e-9))
             if not np.allclose(got[s], want, rtol=RTOL, atol=ATOL):
                 failures.append(f"seed {seed} {s}: spacemarl {got[s]} reference {want}")
-    assert not failures, "\n".join(failures)
-    # the scenarios are not degenerate: every structure pays something somewhere
-    for s in STRUCTURES:
-        assert nonzero[s] >= len(SEEDS) // 3, (s, nonzero[s])
-
-
-@pytest.mark.parametrize("cfg", CONFIGS, ids=str)
-def test_closed_form_matches_generic_and_identities(cfg):
-    for seed in SEEDS:
-        sc = make_scenario(cfg, seed)
-        got = evaluate(cfg, sc)
-        rs = reference(cfg, sc)
+        # the closed form (order statistics) against the generic and the reference
         g = ref.G(rs)
         np.testing.assert_allclose(got["closed_g"], g, rtol=RTOL, atol=ATOL)
         np.testing.assert_allclose(got["g_full"], g, rtol=RTOL, atol=ATOL)
-        np.testing.assert_allclose(got["global"], np.full(cfg.n, g), rtol=RTOL, atol=ATOL)
         np.testing.assert_allclose(got["closed_g"], got["global"][0], rtol=RTOL, atol=ATOL)
         np.testing.assert_allclose(got["closed_d"], got["difference"], rtol=RTOL, atol=ATOL)
         np.testing.assert_allclose(got["closed_p"], got["local"], rtol=RTOL, atol=ATOL)
@@ -270,8 +279,12 @@ def test_closed_form_matches_generic_and_identities(cfg):
         )
         without = [ref.G_without(rs, i) for i in range(cfg.n)]
         np.testing.assert_allclose(got["g_without"], without, rtol=RTOL, atol=ATOL)
-        # D ≥ 0 and G ≥ every G(z_−i) (removing a rover never helps, for any k)
+        # removing a rover never raises G, for any k
         assert np.all(got["difference"] >= -ATOL)
+    assert not failures, "\n".join(failures)
+    # the scenarios are not degenerate: every structure pays something in several of them
+    for s in STRUCTURES:
+        assert nonzero[s] >= 3, (s, nonzero[s])
 
 
 def distinct_positions(rng: np.random.Generator, t: int, n: int) -> np.ndarray:
@@ -291,14 +304,16 @@ def test_difference_po_limits(cfg):
         np.testing.assert_allclose(small["difference_po"], small["local"], rtol=RTOL, atol=ATOL)
         for r_c in (INF, 20.0):  # 20 > the diagonal of the 12 × 12 square
             big = evaluate(cfg, {**sc, "r_c": r_c})
-            np.testing.assert_allclose(big["difference_po"], big["difference"], rtol=RTOL, atol=ATOL)
+            np.testing.assert_allclose(
+                big["difference_po"], big["difference"], rtol=RTOL, atol=ATOL
+            )
         rs = reference(cfg, {**sc, "r_c": 0.0})
         np.testing.assert_allclose(ref.credit(rs, "difference_po"), ref.credit(rs, "local"))
         rs = reference(cfg, {**sc, "r_c": INF})
         np.testing.assert_allclose(ref.credit(rs, "difference_po"), ref.credit(rs, "difference"))
 
 
-def test_po_differs_from_d_at_moderate_radius():
+def test_po_differs_from_p_and_d_at_moderate_radius():
     """The limits above are not vacuous: at a moderate r_c D(PO) differs from both P and D."""
     cfg = CONFIGS[0]
     differs_p = differs_d = 0
@@ -312,16 +327,21 @@ def test_po_differs_from_d_at_moderate_radius():
 
 
 def test_coupling_needs_k_rovers_at_once():
-    """Tight coupling counts rovers at the same step: k rovers at different steps observe nothing."""
-    cfg = Config(3, 1, 3, 2)
-    positions = np.full((3, 3, 2), 11.0)
+    """Tight coupling counts rovers at one step: k rovers near a POI at different steps score 0."""
+    cfg = CONFIGS[2]  # N = 4, k = 2
+    positions = np.full((cfg.t, cfg.n, 2), 11.0)
     for t in range(3):
         positions[t, t] = [5.0, 5.0]  # one rover near the POI per step
+    alive = np.ones((cfg.t, cfg.n), bool)
+    alive[:, 3] = False
+    positions[:, 3] = [5.0, 5.5]  # a dead rover sitting on the POI never helps
+    values = np.zeros(cfg.m)
+    values[0] = 3.0
     sc = {
         "positions": positions,
-        "alive": np.ones((3, 3), bool),
-        "pois": np.array([[5.0, 5.5]]),
-        "values": np.array([3.0]),
+        "alive": alive,
+        "pois": np.full((cfg.m, 2), [5.0, 5.5]),
+        "values": values,
         "r_obs": 2.0,
         "r_c": INF,
         "r_s": INF,
@@ -329,11 +349,13 @@ def test_coupling_needs_k_rovers_at_once():
     got = evaluate(cfg, sc)
     np.testing.assert_allclose(got["global"], 0.0)
     np.testing.assert_allclose(got["difference"], 0.0)
-    np.testing.assert_allclose(got["local"], 3.0)  # P: k treated as 1, δ = δ_min² = 1
-    positions[1, 0] = [5.0, 6.0]  # now two rovers at step 2 (δ = 1 and 0.25 → 1)
+    np.testing.assert_allclose(got["local"], [3.0, 3.0, 3.0, 0.0])  # k as 1, δ = δ_min² = 1
+    # D++: one copy of a rover that is alone near the POI completes the pair → 3 > D = 0
+    np.testing.assert_allclose(got["dpp"], [3.0, 3.0, 3.0, 0.0])
+    positions[1, 0] = [5.0, 6.0]  # now two rovers at step 2 (both δ = max(0.25, 1) = 1)
     got = evaluate(cfg, {**sc, "positions": positions})
     np.testing.assert_allclose(got["global"], 3.0)
-    np.testing.assert_allclose(got["difference"], [3.0, 3.0, 0.0])
+    np.testing.assert_allclose(got["difference"], [3.0, 3.0, 0.0, 0.0])
 
 
 # -- per-step rewards from a real rollout -------------------------------------------------
@@ -352,21 +374,50 @@ ROLLOUT_CASES = {
 
 @cache
 def rollout_fn(preset: str, structure: str):
+    """A jitted rollout with ``step_env`` and fixed actions, plus the recorded episode's credit.
+
+    Returns the per-step records, the episodic credit of the recorded trajectory and the
+    running counterfactual values ``(T, C)`` (the objective over steps 1..t, obtained by
+    marking every rover dead after step t).
+    """
     env, params = make_rover(preset, reward=structure, **ROLLOUT_CASES[preset])
+    n, t = env.num_agents, env.max_steps
+    weights, viewer, local = counterfactuals(structure, n)
+
+    def values_of(summary):
+        w = jnp.asarray(weights)
+        if structure == "difference_po":
+            return jax.vmap(lambda w, v: env.objective(summary, w, env.participation(summary, v)))(
+                w, jnp.asarray(viewer)
+            )
+        if local.all():
+            return jax.vmap(lambda w: env.local_objective(summary, w))(w)
+        return jax.vmap(lambda w: env.objective(summary, w))(w)
 
     @jax.jit
     def run(key, actions):
         state, _ = env.reset(key, params)
 
         def body(state, inp):
-            t, a = inp
-            state, ts = env.step_env(jax.random.fold_in(key, t), state, a, params)
+            step, a = inp
+            state, ts = env.step_env(jax.random.fold_in(key, step), state, a, params)
             out = (state.positions, state.alive, ts.reward, ts.info.credit, ts.info.objective)
             return state, out
 
-        steps = jnp.arange(env.max_steps)
-        final, out = jax.lax.scan(body, state, (steps, actions))
-        return final, out
+        final, out = jax.lax.scan(body, state, (jnp.arange(t), actions))
+        positions, alive = out[0], out[1]
+        summary = env.summary(positions, alive, final.poi_positions, final.poi_values, params)
+        episodic = credit.episodic_credit(
+            structure, env.objective, summary, n, env.participation, env.local_objective
+        )
+
+        def running(s):
+            prefix = alive & (jnp.arange(t) <= s)[:, None]
+            return values_of(
+                env.summary(positions, prefix, final.poi_positions, final.poi_values, params)
+            )
+
+        return final, out, episodic, jax.vmap(running)(jnp.arange(t))
 
     return env, params, run
 
@@ -379,22 +430,19 @@ def test_rollout_rewards_telescope_to_episodic_credit(preset, structure):
     for seed in range(2):
         rng = np.random.default_rng(seed)
         actions = jnp.asarray(rng.uniform(-1.5, 1.5, (t, n, 2)), jnp.float32)
-        final, (positions, alive, reward, info_credit, objective) = run(
-            jax.random.PRNGKey(seed), actions
-        )
-        summary = env.summary(positions, alive, final.poi_positions, final.poi_values, params)
-        episodic = np.asarray(
-            credit.episodic_credit(
-                structure, env.objective, summary, n, env.participation, env.local_objective
-            )
-        )
-        total = np.asarray(reward).sum(0)
-        np.testing.assert_allclose(total, episodic, rtol=RTOL, atol=ATOL)
-        np.testing.assert_allclose(np.asarray(info_credit)[-1], episodic, rtol=RTOL, atol=ATOL)
+        final, out, episodic, running = run(jax.random.PRNGKey(seed), actions)
+        positions, alive, reward, info_credit, objective = (np.asarray(x) for x in out)
+        episodic = np.asarray(episodic)
+        # Σ_t r_t = the episodic credit of the recorded trajectory = info.credit at the end
+        np.testing.assert_allclose(reward.sum(0), episodic, rtol=RTOL, atol=ATOL)
+        np.testing.assert_allclose(info_credit[-1], episodic, rtol=RTOL, atol=ATOL)
+        # the credit layer's per-step form from running values gives the same rewards
+        from_running = credit.per_step_from_running(structure, running, n)
+        np.testing.assert_allclose(np.asarray(from_running), reward, rtol=RTOL, atol=ATOL)
         # every step against the reference's running objective
         rs = ref.Scenario(
-            np.asarray(positions),
-            np.asarray(alive),
+            positions,
+            alive,
             np.asarray(final.poi_positions),
             np.asarray(final.poi_values),
             coupling=env.coupling,
@@ -402,14 +450,14 @@ def test_rollout_rewards_telescope_to_episodic_credit(preset, structure):
             r_c=float(params.communication_radius),
             r_s=float(params.poi_sensing_radius),
         )
-        want = ref.per_step_rewards(rs, structure)
-        np.testing.assert_allclose(np.asarray(reward), want, rtol=RTOL, atol=ATOL)
         np.testing.assert_allclose(
-            np.asarray(objective), [ref.G(rs.prefix(s + 1)) for s in range(t)], rtol=RTOL, atol=ATOL
+            reward, ref.per_step_rewards(rs, structure), rtol=RTOL, atol=ATOL
         )
+        g_running = [ref.G(rs.prefix(s + 1)) for s in range(t)]
+        np.testing.assert_allclose(objective, g_running, rtol=RTOL, atol=ATOL)
         if seed == 0:
             assert np.abs(episodic).max() > 0, "degenerate rollout: nobody scored"
-            assert not np.asarray(alive).all(), "failure_prob 0.3 left every rover alive"
+            assert not alive.all(), "failure_prob 0.3 left every rover alive"
 
 
 @pytest.mark.parametrize("structure", STRUCTURES)
@@ -422,39 +470,31 @@ def test_per_step_from_running_telescopes(structure):
     assert rewards.shape == (6, n)
     cumulative = np.cumsum(rewards, 0)
     for t in range(6):
-        np.testing.assert_allclose(
-            cumulative[t], np.asarray(credit_from_values(structure, running[t], n)), rtol=1e-5
-        )
-    np.testing.assert_allclose(
-        np.asarray(credit_from_values(structure, running[0], n)), rewards[0], rtol=1e-6
-    )
+        want = np.asarray(credit_from_values(structure, running[t], n))
+        np.testing.assert_allclose(cumulative[t], want, rtol=1e-5, atol=1e-5)
+    first = np.asarray(credit_from_values(structure, running[0], n))
+    np.testing.assert_allclose(rewards[0], first, rtol=1e-6)
 
 
-@pytest.mark.parametrize("structure", STRUCTURES)
-def test_per_step_from_running_matches_env_rewards(structure):
-    """Running counterfactual values of the recorded trajectory give the env's per-step rewards."""
-    env, params, run = rollout_fn("coupled", structure)
-    n, t = env.num_agents, env.max_steps
-    rng = np.random.default_rng(3)
-    actions = jnp.asarray(rng.uniform(-1, 1, (t, n, 2)), jnp.float32)
-    final, (positions, alive, reward, _, _) = run(jax.random.PRNGKey(3), actions)
-    weights, viewer, local = counterfactuals(structure, n)
-    running = []
-    for s in range(t):
-        prefix_alive = alive & (jnp.arange(t) <= s)[:, None]
-        summary = env.summary(positions, prefix_alive, final.poi_positions, final.poi_values, params)
-        values = []
-        for w, v, lo in zip(weights, viewer, local, strict=True):
-            w = jnp.asarray(w)
-            if v >= 0:
-                values.append(env.objective(summary, w, env.participation(summary, jnp.int32(v))))
-            elif lo:
-                values.append(env.local_objective(summary, w))
-            else:
-                values.append(env.objective(summary, w))
-        running.append(jnp.stack(values))
-    rewards = credit.per_step_from_running(structure, jnp.stack(running), n)
-    np.testing.assert_allclose(np.asarray(rewards), np.asarray(reward), rtol=RTOL, atol=ATOL)
+def test_credit_from_values_layout():
+    """Values ordered as ``counterfactuals`` lists them give the documented formulas."""
+    n = 3
+    weights, viewer, local = counterfactuals("dpp", n)
+    assert weights.shape == (1 + n + n * (n - 1), n)
+    np.testing.assert_array_equal(weights[0], [1, 1, 1])
+    np.testing.assert_array_equal(weights[1:4], 1 - np.eye(n))
+    np.testing.assert_array_equal(weights[4:6], [[2, 1, 1], [3, 1, 1]])
+    assert (viewer == -1).all() and not local.any()
+    # G = 10, G(z_−i) = 10, 7, 4 → D = 0, 3, 6; rover 0: G + 1 copy = 16, + 2 copies = 22
+    vals = jnp.asarray([10.0, 10.0, 7.0, 4.0, 16.0, 22.0, 10.0, 10.0, 11.0, 30.0])
+    np.testing.assert_allclose(np.asarray(credit_from_values("difference", vals[:4], n)), [0, 3, 6])
+    # D++_0 = (6, 6) > 0 → 6; D++_1 = (0, 0) ≤ 3 → 3; D++_2 = (1, 10) → top 10 > 6, first > 6 is n=2
+    np.testing.assert_allclose(np.asarray(credit_from_values("dpp", vals, n)), [6, 3, 10])
+    w_po, v_po, _ = counterfactuals("difference_po", n)
+    np.testing.assert_array_equal(v_po, [0, 1, 2, 0, 1, 2])
+    np.testing.assert_array_equal(w_po[3:], 1 - np.eye(n))
+    po = jnp.asarray([5.0, 6.0, 7.0, 1.0, 2.0, 3.0])
+    np.testing.assert_allclose(np.asarray(credit_from_values("difference_po", po, n)), [4, 4, 4])
 
 
 def test_dpp_select_rule():

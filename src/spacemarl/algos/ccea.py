@@ -38,11 +38,19 @@ class CCEAConfig:
     mutation_prob: float = param(0.1, "probability each weight is mutated", low=0.0, high=1.0)
     mutation_std: float = param(0.2, "std of the Gaussian mutation", low=0.0)
     episodes_per_team: int = param(1, "episodes each team plays per generation", low=1, high=1000)
-    eval_episodes: int = param(8, "fixed evaluation episodes of the champion team", low=1, high=10_000)
+    eval_episodes: int = param(
+        8, "fixed evaluation episodes of the champion team", low=1, high=10_000
+    )
     eval_seed: int = param(1234, "seed of the fixed evaluation keys (same for every method)", low=0)
 
     def __post_init__(self) -> None:
-        for name in ("population_size", "hidden_size", "episodes_per_team", "eval_episodes", "eval_seed"):
+        for name in (
+            "population_size",
+            "hidden_size",
+            "episodes_per_team",
+            "eval_episodes",
+            "eval_seed",
+        ):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int):
                 raise ValueError(f"CCEAConfig.{name} = {value!r} must be an integer")
@@ -110,7 +118,11 @@ class CCEA:
         if not isinstance(obs_spec, Box) or len(obs_spec.shape) != 1:
             raise TypeError(f"CCEA needs a flat Box observation, got {obs_spec!r}")
         self.action_spec = env.action_spec(params)
-        out_dim = self.action_spec.shape[0] if isinstance(self.action_spec, Box) else env.n_actions(params)
+        out_dim = (
+            self.action_spec.shape[0]
+            if isinstance(self.action_spec, Box)
+            else env.n_actions(params)
+        )
         self.network = FlatMLP(
             (obs_spec.shape[0], self.config.hidden_size, out_dim),
             self.config.activation,
@@ -147,12 +159,16 @@ class CCEA:
 
     def evaluate_team(self, team: Array, env_params: Any, keys: Array) -> tuple[Array, Array]:
         """Mean credit ``(n_agents,)`` and mean objective ``()`` of a team over ``keys (E, 2)``."""
-        results = jax.vmap(lambda k: run_episode(self.env, env_params, self.team_policy(team), k))(keys)
+        results = jax.vmap(lambda k: run_episode(self.env, env_params, self.team_policy(team), k))(
+            keys
+        )
         return jnp.mean(results.returns, axis=0), jnp.mean(_episode_objective(results.info))
 
     def evaluation_keys(self) -> Array:
         """The fixed evaluation keys ``(eval_episodes, 2)``, shared by every method and seed."""
-        return jax.random.split(jax.random.PRNGKey(self.config.eval_seed), self.config.eval_episodes)
+        return jax.random.split(
+            jax.random.PRNGKey(self.config.eval_seed), self.config.eval_episodes
+        )
 
     def generation(self, state: CCEAState) -> tuple[CCEAState, CCEAMetrics]:
         """One generation: shuffle into teams, evaluate all teams, select and mutate."""
@@ -171,9 +187,13 @@ class CCEA:
         )  # (P, N), (P,)
         fitness = jax.vmap(lambda perm, f: jnp.zeros((size,)).at[perm].set(f))(perms, credit.T)
         populations = jax.vmap(
-            lambda k, pop, fit: tournament_with_elite(k, pop, fit, cfg.mutation_prob, cfg.mutation_std)
+            lambda k, pop, fit: tournament_with_elite(
+                k, pop, fit, cfg.mutation_prob, cfg.mutation_std
+            )
         )(jax.random.split(k_select, n), state.populations, fitness)
-        _, champion = self.evaluate_team(populations[:, 0], state.env_params, self.evaluation_keys())
+        _, champion = self.evaluate_team(
+            populations[:, 0], state.env_params, self.evaluation_keys()
+        )
         metrics = CCEAMetrics(
             champion_objective=champion,
             mean_objective=jnp.mean(objective),
@@ -181,7 +201,9 @@ class CCEA:
             mean_fitness=jnp.mean(fitness, axis=1),
             best_fitness=jnp.max(fitness, axis=1),
         )
-        new_state = state.replace(populations=populations, key=key, generation=state.generation + 1)
+        new_state = dataclasses.replace(
+            state, populations=populations, key=key, generation=state.generation + 1
+        )
         return new_state, metrics
 
 

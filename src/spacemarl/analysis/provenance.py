@@ -15,7 +15,9 @@ import jax
 
 def _git(*args: str) -> str:
     try:
-        out = subprocess.run(["git", *args], capture_output=True, text=True, timeout=10, check=False)
+        out = subprocess.run(
+            ["git", *args], capture_output=True, text=True, timeout=10, check=False
+        )
     except (OSError, subprocess.TimeoutExpired):
         return "unknown"
     return out.stdout.strip() or "unknown"
@@ -77,8 +79,10 @@ def provenance_markdown(info: dict[str, Any]) -> str:
             f"- command: `{info['command']}`",
             f"- git commit: `{info['git_commit']}`{dirty}",
             f"- lock file sha256: `{info['lock_sha256']}`",
-            f"- JAX {info['jax_version']}, backend `{info['jax_backend']}`, devices {info['devices']}",
-            f"- CPU: {info['cpu']} ({info['cores']} cores); Python {info['python']}; {info['platform']}",
+            f"- JAX {info['jax_version']}, backend `{info['jax_backend']}`, "
+            f"devices {info['devices']}",
+            f"- CPU: {info['cpu']} ({info['cores']} cores); Python {info['python']}; "
+            f"{info['platform']}",
             "",
         ]
     )

@@ -9,11 +9,11 @@ from typing import Any
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from PIL import Image  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+from PIL import Image
 
-STYLE: dict[str, Any] = {
+STYLE: Any = {
     "figure.dpi": 100,
     "axes.grid": True,
     "grid.alpha": 0.3,
@@ -55,6 +55,11 @@ def save_gif(frames: Sequence[np.ndarray], path: str | Path, fps: int = 8) -> st
     out.parent.mkdir(parents=True, exist_ok=True)
     images = [Image.fromarray(np.asarray(f, np.uint8)) for f in frames]
     images[0].save(
-        out, save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0, optimize=False
+        out,
+        save_all=True,
+        append_images=images[1:],
+        duration=int(1000 / fps),
+        loop=0,
+        optimize=False,
     )
     return str(out)

@@ -42,7 +42,9 @@ def _cmd_envs(args: argparse.Namespace) -> int:
     from spacemarl.core.registry import registered
 
     for entry in registered():
-        presets = ", ".join(p + (" (default)" if p == entry.default_preset else "") for p in entry.presets)
+        presets = ", ".join(
+            p + (" (default)" if p == entry.default_preset else "") for p in entry.presets
+        )
         print(f"{entry.env_id:<14} {entry.description}\n{'':<14} presets: {presets}")
     return 0
 
@@ -109,9 +111,11 @@ def _cmd_render(args: argparse.Namespace) -> int:
         finals = evaluate_teams(loaded.algo, loaded.params, loaded.teams)
         best = int(np.argmax(finals))
         states = record_team(loaded.algo, loaded.params, loaded.teams[best], seed=args.seed)
-        frames = [loaded.env.render_history(states[: t + 1], loaded.params)
-                  for t in range(len(states))] if hasattr(loaded.env, "render_history") else [
-            _frame(loaded.env, loaded.params, states, t) for t in range(len(states))]
+        frames = (
+            [loaded.env.render_history(states[: t + 1], loaded.params) for t in range(len(states))]
+            if hasattr(loaded.env, "render_history")
+            else [_frame(loaded.env, loaded.params, states, t) for t in range(len(states))]
+        )
         out = args.out or str(target / "figures" / f"{loaded.name}.gif")
         print(save_gif(frames, out))
         return 0
@@ -136,15 +140,21 @@ def _scripted_episode(env: Any, params: Any, policy: str, seed: int) -> list[Any
     from spacemarl.envs.rover.heuristics import heuristic_policy, random_policy
 
     if policy not in ("heuristic", "random"):
-        raise SystemExit(f"render: --policy must be heuristic or random for an environment id, got {policy!r}")
+        raise SystemExit(
+            f"render: --policy must be heuristic or random for an environment id, got {policy!r}"
+        )
     key = jax.random.PRNGKey(seed)
-    state, ts = env.reset(key, params)
+    state, _ = env.reset(key, params)
     step = jax.jit(env.step_env)
-    act = jax.jit(lambda s, k: heuristic_policy(env, s, params) if policy == "heuristic" else random_policy(env, k))
+    act = jax.jit(
+        lambda s, k: (
+            heuristic_policy(env, s, params) if policy == "heuristic" else random_policy(env, k)
+        )
+    )
     states = [state]
     for _ in range(env.max_steps):
         key, k_act, k_step = jax.random.split(key, 3)
-        state, ts = step(k_step, state, act(state, k_act), params)
+        state, _ = step(k_step, state, act(state, k_act), params)
         states.append(state)
     return states
 
@@ -153,9 +163,13 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     from spacemarl.experiments import REPRODUCTIONS
 
     if args.name not in REPRODUCTIONS:
-        raise SystemExit(f"reproduce: unknown reproduction {args.name!r}; available: {sorted(REPRODUCTIONS)}")
+        raise SystemExit(
+            f"reproduce: unknown reproduction {args.name!r}; available: {sorted(REPRODUCTIONS)}"
+        )
     size = "quick" if args.quick else args.size
-    outcome = REPRODUCTIONS[args.name].run(size, args.out, progress=not args.no_progress, command=sys.argv)
+    outcome = REPRODUCTIONS[args.name].run(
+        size, args.out, progress=not args.no_progress, command=sys.argv
+    )
     print(f"report: {outcome.run_dir / 'report.md'}")
     for row in outcome.claims:
         status = "holds" if row["holds"] else "does not hold"
@@ -185,7 +199,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="spacemarl", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
 
-    sub.add_parser("envs", help="list registered environments and presets").set_defaults(func=_cmd_envs)
+    sub.add_parser("envs", help="list registered environments and presets").set_defaults(
+        func=_cmd_envs
+    )
 
     p_train = sub.add_parser("train", help="train CCEA teams (seeds vmapped)")
     add_config_arguments(p_train, TrainOptions)
@@ -199,17 +215,26 @@ def build_parser() -> argparse.ArgumentParser:
 
     p_render = sub.add_parser("render", help="render an episode to GIF (ENV id or RUN folder)")
     p_render.add_argument("target", help="environment id (e.g. rover-v0) or a run folder")
-    p_render.add_argument("--preset", default=None, help="preset of the environment (default: its default)")
-    p_render.add_argument("--policy", default="heuristic",
-                          help="heuristic | random for an env id; a policy name (e.g. difference) for a run")
+    p_render.add_argument(
+        "--preset", default=None, help="preset of the environment (default: its default)"
+    )
+    p_render.add_argument(
+        "--policy",
+        default="heuristic",
+        help="heuristic | random for an env id; a policy name (e.g. difference) for a run",
+    )
     p_render.add_argument("--out", default=None, help="output GIF path")
     p_render.add_argument("--seed", type=int, default=0, help="episode seed (default: 0)")
     p_render.set_defaults(func=_cmd_render)
 
     p_rep = sub.add_parser("reproduce", help="run a reproduction and write its report folder")
     p_rep.add_argument("name", help="reproduction name, e.g. rover-rewards")
-    p_rep.add_argument("--size", default="quick", choices=("smoke", "quick", "medium", "full"),
-                       help="run size (default: quick)")
+    p_rep.add_argument(
+        "--size",
+        default="quick",
+        choices=("smoke", "quick", "medium", "full"),
+        help="run size (default: quick)",
+    )
     p_rep.add_argument("--quick", action="store_true", help="same as --size quick")
     p_rep.add_argument("--out", default="runs", help="output root (default: runs)")
     p_rep.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -219,7 +244,9 @@ def build_parser() -> argparse.ArgumentParser:
     bench_sub = p_bench.add_subparsers(dest="bench_command", required=True)
     p_benv = bench_sub.add_parser("env", help="environment throughput and peak memory")
     p_benv.add_argument("env", help="environment id, e.g. rover-v0")
-    p_benv.add_argument("--preset", default=None, help="preset (default: the environment's default)")
+    p_benv.add_argument(
+        "--preset", default=None, help="preset (default: the environment's default)"
+    )
     p_benv.add_argument("--batches", default="1,64,1024,8192", help="comma-separated batch sizes")
     p_benv.add_argument("--steps", type=int, default=100, help="rollout length (default: 100)")
     p_benv.add_argument("--repeats", type=int, default=3, help="timed repeats (default: 3)")

@@ -41,8 +41,14 @@ def add_config_arguments(parser: argparse.ArgumentParser, cls: type, prefix: str
         help_text = f"{field.metadata['doc']} (default: {default}; allowed: {allowed})"
         flag = f"--{prefix}{field.name.replace('_', '-')}"
         converter = _parse_bool if kind is bool else kind if kind in (int, float, str) else str
-        group.add_argument(flag, dest=f"{prefix}{field.name}", type=converter, default=default,
-                           help=help_text, metavar=kind.__name__.upper() if isinstance(kind, type) else "X")
+        group.add_argument(
+            flag,
+            dest=f"{prefix}{field.name}",
+            type=converter,
+            default=default,
+            help=help_text,
+            metavar=kind.__name__.upper() if isinstance(kind, type) else "X",
+        )
 
 
 def config_from_args(args: argparse.Namespace, cls: type, prefix: str = "") -> Any:

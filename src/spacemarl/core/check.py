@@ -140,7 +140,9 @@ def check_env(
     jit_reset = jax.jit(env.reset)
     jit_step = jax.jit(env.step)
     _trees_close(jit_reset(key, params), (state, ts), "jit reset vs eager reset")
-    _trees_close(jit_step(k_step, state, actions, params), (eager_state, eager_ts), "jit step vs eager")
+    _trees_close(
+        jit_step(k_step, state, actions, params), (eager_state, eager_ts), "jit step vs eager"
+    )
 
     # same key → same trajectory; a full rollout with auto-reset
     rollout = jax.jit(lambda k: _rollout(env, k, params, steps))
@@ -180,7 +182,7 @@ def check_env(
     reset_state, reset_ts = env.reset(jax.random.PRNGKey(seed + 3), params)
     s, t_ = reset_state, reset_ts
     k = jax.random.PRNGKey(seed + 4)
-    for i in range(env.max_steps + 1):
+    for _ in range(env.max_steps + 1):
         k, k_act, k_step = jax.random.split(k, 3)
         a = sample_actions(env, k_act, t_, params)
         s_next, t_next = jit_step(k_step, s, a, params)
@@ -191,7 +193,6 @@ def check_env(
         s, t_ = s_next, t_next
     else:
         _fail(f"no episode ended within max_steps + 1 = {env.max_steps + 1} steps")
-    del i
 
     # batched == unbatched
     keys = jax.random.split(jax.random.PRNGKey(seed + 5), batch)
@@ -207,5 +208,7 @@ def check_env(
         )
         one_next = jit_step(keys[b], one_state, b_actions[b], params)
         _trees_close(
-            jax.tree_util.tree_map(lambda x, b=b: x[b], b_next), one_next, "batched step vs unbatched"
+            jax.tree_util.tree_map(lambda x, b=b: x[b], b_next),
+            one_next,
+            "batched step vs unbatched",
         )

@@ -7,6 +7,7 @@ settings are constructor arguments; every numeric setting is a field of the envi
 
 from __future__ import annotations
 
+import dataclasses
 from abc import ABC, abstractmethod
 from typing import Any, Generic, Protocol, TypeVar
 
@@ -98,7 +99,8 @@ class MultiAgentEnv(ABC, Generic[State, Params]):
         merged_state = jax.tree_util.tree_map(
             lambda r, s: jnp.where(done, r, s), reset_state, next_state
         )
-        merged_ts = ts.replace(
+        merged_ts = dataclasses.replace(
+            ts,
             obs=jnp.where(done, reset_ts.obs, ts.obs),
             final_obs=ts.obs,
             truncated=truncated,

@@ -78,7 +78,9 @@ def check_value(owner: str, name: str, value: Any, metadata: dict[str, Any]) -> 
     choices = metadata.get("choices")
     if choices is not None:
         if value not in choices:
-            raise ValueError(f"{owner}.{name} = {value!r} is not allowed; expected one of {choices}")
+            raise ValueError(
+                f"{owner}.{name} = {value!r} is not allowed; expected one of {choices}"
+            )
         return
     low, high = metadata.get("low"), metadata.get("high")
     if low is None and high is None:
@@ -122,11 +124,13 @@ def check_int(owner: str, name: str, value: Any, low: int, high: float = math.in
 def check_choice(owner: str, name: str, value: Any, choices: Sequence[Any]) -> None:
     """Raise ``ValueError`` unless ``value`` is one of ``choices``."""
     if value not in choices:
-        raise ValueError(f"{owner}.{name} = {value!r} is not allowed; expected one of {tuple(choices)}")
+        raise ValueError(
+            f"{owner}.{name} = {value!r} is not allowed; expected one of {tuple(choices)}"
+        )
 
 
 def field_docs(cls: type) -> dict[str, tuple[str, Any, str]]:
-    """Map field name → (doc, default, allowed range) for a dataclass declared with :func:`param`."""
+    """Field name → (doc, default, allowed range) of a dataclass declared with :func:`param`."""
     out: dict[str, tuple[str, Any, str]] = {}
     for field in dataclasses.fields(cls):
         if "doc" not in field.metadata:

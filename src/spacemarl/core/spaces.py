@@ -14,6 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 
 Array = jax.Array
+FLOAT32 = jnp.dtype(jnp.float32)
 
 
 @dataclass(frozen=True)
@@ -95,7 +96,9 @@ class MultiDiscrete:
             raise ValueError(f"{name}: expected integers, got dtype {arr.dtype}")
         bad = (arr < 0) | (arr >= np.asarray(self.nvec))
         if bad.any():
-            raise ValueError(f"{name}: components {np.flatnonzero(bad).tolist()} out of range {self.nvec}")
+            raise ValueError(
+                f"{name}: components {np.flatnonzero(bad).tolist()} out of range {self.nvec}"
+            )
 
 
 @dataclass(frozen=True)
@@ -105,7 +108,7 @@ class Box:
     low: float
     high: float
     shape: tuple[int, ...]
-    dtype: jnp.dtype = jnp.dtype(jnp.float32)
+    dtype: jnp.dtype = FLOAT32
 
     def sample(self, key: Array, mask: Array | None = None) -> Array:
         """Uniform sample for finite bounds, standard normal clipped to the bounds otherwise."""
@@ -122,7 +125,7 @@ class Box:
         return jnp.all(jnp.isfinite(x) & (x >= self.low) & (x <= self.high))
 
     def validate(self, x: object, name: str = "value") -> None:
-        """Raise ``ValueError`` if ``x`` has the wrong shape or dtype, is NaN/inf or out of bounds."""
+        """Raise ``ValueError`` for a wrong shape or dtype, NaN/inf, or a value out of bounds."""
         arr = np.asarray(x)
         if arr.shape != self.shape:
             raise ValueError(f"{name}: expected shape {self.shape}, got {arr.shape}")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import jax
@@ -84,7 +85,7 @@ class EpisodeStatsState:
 
 @struct.dataclass
 class EpisodeStatsInfo:
-    """Info of :class:`EpisodeStatistics`: the inner info plus the last finished episode's totals."""
+    """Info of :class:`EpisodeStatistics`: the inner info and the last finished episode's totals."""
 
     env: Any
     episode_return: Array  # (n_agents,) float32
@@ -101,7 +102,7 @@ class EpisodeStatistics(Wrapper):
         zeros = jnp.zeros((self.num_agents,), jnp.float32)
         state = EpisodeStatsState(env_state, zeros, jnp.int32(0), zeros, jnp.int32(0))
         info = EpisodeStatsInfo(ts.info, zeros, jnp.int32(0), jnp.asarray(False))
-        return state, ts.replace(info=info)
+        return state, dataclasses.replace(ts, info=info)
 
     def step(
         self, key: Array, state: EpisodeStatsState, actions: Array, params: Any
@@ -121,7 +122,7 @@ class EpisodeStatistics(Wrapper):
             last_length,
         )
         info = EpisodeStatsInfo(ts.info, last_return, last_length, done)
-        return new_state, ts.replace(info=info)
+        return new_state, dataclasses.replace(ts, info=info)
 
     def unwrap_state(self, state: Any) -> Any:
         """The wrapped environment's state."""
@@ -133,7 +134,8 @@ class AgentIds(Wrapper):
 
     def _add_ids(self, ts: TimeStep) -> TimeStep:
         ids = jnp.eye(self.num_agents, dtype=jnp.float32)
-        return ts.replace(
+        return dataclasses.replace(
+            ts,
             obs=jnp.concatenate([ts.obs, ids], axis=-1),
             final_obs=jnp.concatenate([ts.final_obs, ids], axis=-1),
         )
@@ -170,9 +172,13 @@ class GlobalState(Wrapper):
     def reset(self, key: Array, params: Any) -> tuple[Any, TimeStep]:
         """Reset and attach the global state."""
         state, ts = self.env.reset(key, params)
-        return state, ts.replace(info=GlobalStateInfo(ts.info, self.global_state(state, params)))
+        return state, dataclasses.replace(
+            ts, info=GlobalStateInfo(ts.info, self.global_state(state, params))
+        )
 
     def step(self, key: Array, state: Any, actions: Array, params: Any) -> tuple[Any, TimeStep]:
         """Step and attach the global state."""
         state, ts = self.env.step(key, state, actions, params)
-        return state, ts.replace(info=GlobalStateInfo(ts.info, self.global_state(state, params)))
+        return state, dataclasses.replace(
+            ts, info=GlobalStateInfo(ts.info, self.global_state(state, params))
+        )

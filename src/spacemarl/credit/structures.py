@@ -35,7 +35,9 @@ SHORT_NAMES: dict[str, str] = {
 def check_structure(structure: str) -> None:
     """Raise ``ValueError`` unless ``structure`` is one of :data:`REWARD_STRUCTURES`."""
     if structure not in REWARD_STRUCTURES:
-        raise ValueError(f"reward = {structure!r} is not allowed; expected one of {REWARD_STRUCTURES}")
+        raise ValueError(
+            f"reward = {structure!r} is not allowed; expected one of {REWARD_STRUCTURES}"
+        )
 
 
 def counterfactuals(structure: str, n_agents: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -58,13 +60,19 @@ def counterfactuals(structure: str, n_agents: int) -> tuple[np.ndarray, np.ndarr
     if structure == "local":
         return alone, none, np.ones((n,), bool)
     if structure == "difference":
-        return np.concatenate([ones, removed]), np.full((n + 1,), -1, np.int32), np.zeros(n + 1, bool)
+        return (
+            np.concatenate([ones, removed]),
+            np.full((n + 1,), -1, np.int32),
+            np.zeros(n + 1, bool),
+        )
     if structure == "difference_po":
         viewers = np.arange(n, dtype=np.int32)
         weights = np.concatenate([np.ones((n, n), np.int32), removed])
         return weights, np.concatenate([viewers, viewers]), np.zeros(2 * n, bool)
     # dpp: full team, each agent removed, then agent i with n extra copies for n = 1..N−1
-    copies = [ones[0] + extra * np.eye(n, dtype=np.int32)[i] for i in range(n) for extra in range(1, n)]
+    copies = [
+        ones[0] + extra * np.eye(n, dtype=np.int32)[i] for i in range(n) for extra in range(1, n)
+    ]
     extra_rows = np.asarray(copies, np.int32).reshape(-1, n)
     weights = np.concatenate([ones, removed, extra_rows])
     return weights, np.full((len(weights),), -1, np.int32), np.zeros(len(weights), bool)

@@ -123,7 +123,9 @@ def run(
 ) -> Outcome:
     """Run the reproduction at ``size_name`` and write ``<out_root>/rover-rewards/<timestamp>/``."""
     if size_name not in SIZES:
-        raise ValueError(f"{NAME}: size = {size_name!r} is not allowed; expected one of {tuple(SIZES)}")
+        raise ValueError(
+            f"{NAME}: size = {size_name!r} is not allowed; expected one of {tuple(SIZES)}"
+        )
     size = SIZES[size_name]
     stamp = time.strftime("%Y%m%d-%H%M%S")
     run_dir = Path(out_root) / NAME / stamp
@@ -163,7 +165,9 @@ def run(
         result = results[best_reward]
         states = record_team(result.algo, result.params, result.champion_teams()[best_seed])
         figures["best team"] = Path(
-            render_episode(result.env, result.params, states, str(run_dir / "figures" / "best_team.gif"))
+            render_episode(
+                result.env, result.params, states, str(run_dir / "figures" / "best_team.gif")
+            )
         )
     claims = claims_table(finals)
     write_text_atomic(run_dir / "results" / "claims.json", json.dumps(claims, indent=2))
@@ -192,7 +196,13 @@ def _write_results(
             for seed in range(curve.shape[0]):
                 for gen in range(curve.shape[1]):
                     writer.writerow(
-                        [reward, seed, gen + 1, f"{curve[seed, gen]:.6f}", f"{mean_team[seed, gen]:.6f}"]
+                        [
+                            reward,
+                            seed,
+                            gen + 1,
+                            f"{curve[seed, gen]:.6f}",
+                            f"{mean_team[seed, gen]:.6f}",
+                        ]
                     )
 
 
@@ -251,7 +261,8 @@ def _report(
     for reward, values in finals.items():
         low, high = bootstrap_ci(values)
         lines.append(
-            f"| {SHORT_NAMES[reward]} | {iqm(values):.3f} | [{float(low):.3f}, {float(high):.3f}] | "
+            f"| {SHORT_NAMES[reward]} | {iqm(values):.3f} | "
+            f"[{float(low):.3f}, {float(high):.3f}] | "
             f"{np.mean(values):.3f} | {len(values)} |"
         )
     lines += [
@@ -264,13 +275,15 @@ def _report(
     ]
     for row in claims:
         lines.append(
-            f"| {row['claim']} | {row['document']} | {row['better_iqm']:.3f} vs {row['worse_iqm']:.3f} "
+            f"| {row['claim']} | {row['document']} "
+            f"| {row['better_iqm']:.3f} vs {row['worse_iqm']:.3f} "
             f"| {row['mean_difference']:+.3f} [{row['ci_low']:+.3f}, {row['ci_high']:+.3f}] "
             f"| {row['relative_improvement_pct']:+.1f} % | {'yes' if row['holds'] else 'no'} |"
         )
     lines += [
         "",
-        "A claim holds when the 95 % bootstrap interval of the seed-paired difference lies above 0.",
+        "A claim holds when the 95 % bootstrap interval of the seed-paired difference "
+        "lies above 0.",
         "The papers behind seed 000 report D beating G by up to 400 % with larger teams and "
         "restricted communication; this run's relative figure is in the table above.",
         "",

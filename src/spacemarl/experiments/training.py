@@ -98,7 +98,13 @@ def train(spec: TrainSpec, *, progress: bool = True, description: str | None = N
 
     label = description or f"{spec.env_id} {spec.overrides.get('reward', '')}".strip()
     state, metrics = run_chunked(
-        run, state, spec.generations, spec.chunk, description=label, progress=progress, update_axis=1
+        run,
+        state,
+        spec.generations,
+        spec.chunk,
+        description=label,
+        progress=progress,
+        update_axis=1,
     )
     return TrainResult(spec, env, params, algo, state, metrics)
 
@@ -111,7 +117,7 @@ def evaluate_teams(algo: CCEA, params: Any, teams: Array) -> np.ndarray:
 
 
 def save_policies(directory: str | Path, name: str, result: TrainResult) -> Path:
-    """Write ``policies/<name>.msgpack`` and ``.json`` under ``directory``; returns the JSON path."""
+    """Write ``policies/<name>.msgpack`` and ``.json`` under ``directory``; return the JSON."""
     base = Path(directory) / "policies"
     save_pytree(base / f"{name}.msgpack", {"teams": result.champion_teams()})
     meta = {"name": name, "algorithm": "ccea", "spec": result.spec.to_json()}

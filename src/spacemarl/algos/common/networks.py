@@ -41,9 +41,13 @@ class FlatMLP:
             raise ValueError(f"FlatMLP.sizes = {self.sizes!r}: need ≥ 2 positive layer widths")
         for name in ("hidden_activation", "output_activation"):
             value = getattr(self, name)
-            allowed = (*ACTIVATIONS, "linear") if name == "output_activation" else tuple(ACTIVATIONS)
+            allowed = (
+                (*ACTIVATIONS, "linear") if name == "output_activation" else tuple(ACTIVATIONS)
+            )
             if value not in allowed:
-                raise ValueError(f"FlatMLP.{name} = {value!r} is not allowed; expected one of {allowed}")
+                raise ValueError(
+                    f"FlatMLP.{name} = {value!r} is not allowed; expected one of {allowed}"
+                )
 
     @property
     def num_params(self) -> int:

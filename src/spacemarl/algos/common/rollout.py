@@ -50,7 +50,9 @@ def run_episode(
         live = ~done
         returns = returns + jnp.where(live, ts_next.reward, 0.0)
         length = length + live.astype(jnp.int32)
-        info = jax.tree_util.tree_map(lambda new, old: jnp.where(live, new, old), ts_next.info, info)
+        info = jax.tree_util.tree_map(
+            lambda new, old: jnp.where(live, new, old), ts_next.info, info
+        )
         return (state, ts_next, returns, length, done | ts_next.done, info), None
 
     carry = (state, ts, zeros, jnp.int32(0), jnp.asarray(False), ts.info)

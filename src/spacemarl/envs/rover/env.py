@@ -48,22 +48,36 @@ class RoverParams:
 
     world_width: float = param(40.0, "width of the world (x extent)", low=0.0, low_open=True)
     world_height: float = param(40.0, "height of the world (y extent)", low=0.0, low_open=True)
-    delta_min: float = param(1.0, "δ_min: distances below it count as δ_min", low=0.0, low_open=True)
+    delta_min: float = param(
+        1.0, "δ_min: distances below it count as δ_min", low=0.0, low_open=True
+    )
     observation_radius: float = param(INF, "r_obs: a POI is observed only within it", low=0.0)
-    communication_radius: float = param(INF, "r_c: rovers sensed (and D(PO)'s team) within it", low=0.0)
+    communication_radius: float = param(
+        INF, "r_c: rovers sensed (and D(PO)'s team) within it", low=0.0
+    )
     poi_sensing_radius: float = param(INF, "r_s: POIs sensed (and D(PO)'s POIs) within it", low=0.0)
     step_scale: float = param(1.0, "distance moved per unit action", low=0.0, low_open=True)
     start_radius: float = param(2.0, "rovers start uniformly in a disc of this radius", low=0.0)
     start_x: float = param(20.0, "x of the start disc's centre", low=0.0)
     start_y: float = param(20.0, "y of the start disc's centre", low=0.0)
-    poi_positions: Any = param(np.zeros((0, 2), np.float32), "(n_pois, 2) fixed POI layout", low=0.0)
+    poi_positions: Any = param(
+        np.zeros((0, 2), np.float32), "(n_pois, 2) fixed POI layout", low=0.0
+    )
     poi_values: Any = param(np.zeros((0,), np.float32), "(n_pois,) fixed POI values", low=0.0)
     poi_value_low: float = param(1.0, "lowest POI value of a random layout", low=0.0)
     poi_value_high: float = param(10.0, "highest POI value of a random layout", low=0.0)
-    dead_at_start_prob: float = param(0.0, "probability a rover is dead from the start", low=0.0, high=1.0)
-    failure_prob: float = param(0.0, "probability a rover fails at a random step", low=0.0, high=1.0)
-    sensor_dropout: float = param(0.0, "probability each sensor reading is replaced by 0", low=0.0, high=1.0)
-    observation_noise: float = param(0.0, "std of Gaussian noise on each reading (clipped at 0)", low=0.0)
+    dead_at_start_prob: float = param(
+        0.0, "probability a rover is dead from the start", low=0.0, high=1.0
+    )
+    failure_prob: float = param(
+        0.0, "probability a rover fails at a random step", low=0.0, high=1.0
+    )
+    sensor_dropout: float = param(
+        0.0, "probability each sensor reading is replaced by 0", low=0.0, high=1.0
+    )
+    observation_noise: float = param(
+        0.0, "std of Gaussian noise on each reading (clipped at 0)", low=0.0
+    )
 
 
 @struct.dataclass
@@ -175,7 +189,9 @@ class RoverEnv(MultiAgentEnv[RoverState, RoverParams]):
         names = {f.name for f in dataclasses.fields(RoverParams)}
         unknown = set(fields) - names
         if unknown:
-            raise ValueError(f"RoverParams has no field(s) {sorted(unknown)}; fields: {sorted(names)}")
+            raise ValueError(
+                f"RoverParams has no field(s) {sorted(unknown)}; fields: {sorted(names)}"
+            )
         if "poi_positions" in fields:
             fields["poi_positions"] = np.asarray(fields["poi_positions"], np.float32)
         if "poi_values" in fields:
@@ -195,7 +211,9 @@ class RoverEnv(MultiAgentEnv[RoverState, RoverParams]):
                     f"RoverParams.poi_positions has shape {pos.shape}; expected ({self.n_pois}, 2)"
                 )
             if vals.shape != (self.n_pois,):
-                raise ValueError(f"RoverParams.poi_values has shape {vals.shape}; expected ({self.n_pois},)")
+                raise ValueError(
+                    f"RoverParams.poi_values has shape {vals.shape}; expected ({self.n_pois},)"
+                )
         if float(params.poi_value_low) > float(params.poi_value_high):
             raise ValueError(
                 f"RoverParams.poi_value_low = {params.poi_value_low} exceeds poi_value_high = "
@@ -255,14 +273,16 @@ class RoverEnv(MultiAgentEnv[RoverState, RoverParams]):
         t = state.time + 1
         alive = state.alive & (t < state.fail_step)
         positions, headings = self.move(state.positions, state.headings, actions, alive, params)
-        moved = state.replace(positions=positions, headings=headings, alive=alive, time=t)
+        moved = dataclasses.replace(
+            state, positions=positions, headings=headings, alive=alive, time=t
+        )
         team_values, step_values = self._step_values(moved, params)  # (M,), (C, M)
         best = jnp.maximum(state.best, step_values)
         best_objective = jnp.maximum(state.best_objective, team_values)
         n = self.num_agents
         old_credit = credit_from_values(self.reward, jnp.sum(state.best, -1), n)
         new_credit = credit_from_values(self.reward, jnp.sum(best, -1), n)
-        new_state = moved.replace(best=best, best_objective=best_objective)
+        new_state = dataclasses.replace(moved, best=best, best_objective=best_objective)
         obs = self._observe(key, new_state, params)
         ts = TimeStep(
             obs=obs,
@@ -362,7 +382,8 @@ class RoverEnv(MultiAgentEnv[RoverState, RoverParams]):
         pd2 = jnp.sum(poi_delta * poi_delta, axis=-1)
         poi_weight = jnp.where(
             pd2 <= jnp.square(params.poi_sensing_radius),
-            state.poi_values[None, :] / metric_distance(pd2, params.delta_min, self.distance_metric),
+            state.poi_values[None, :]
+            / metric_distance(pd2, params.delta_min, self.distance_metric),
             0.0,
         )
         rover_sectors = self.sectors(*body_frame(rover_delta))  # (N, N, S)
@@ -425,8 +446,14 @@ class RoverEnv(MultiAgentEnv[RoverState, RoverParams]):
         ).astype(jnp.float32)
 
     # -- the credit hook -------------------------------------------------------------------
-    def summary(self, positions: Array, alive: Array, poi_positions: Array, poi_values: Array,
-                params: RoverParams) -> RoverSummary:
+    def summary(
+        self,
+        positions: Array,
+        alive: Array,
+        poi_positions: Array,
+        poi_values: Array,
+        params: RoverParams,
+    ) -> RoverSummary:
         """Summary of an episode from ``positions (T, N, 2)``, ``alive (T, N)`` and the POIs."""
         poi_diff = poi_positions[None, :, None, :] - positions[:, None, :, :]
         pd2 = jnp.sum(poi_diff * poi_diff, axis=-1)  # (T, M, N)
@@ -444,7 +471,10 @@ class RoverEnv(MultiAgentEnv[RoverState, RoverParams]):
         )
 
     def objective(
-        self, summary: RoverSummary, agent_weights: Array, participation: Participation | None = None
+        self,
+        summary: RoverSummary,
+        agent_weights: Array,
+        participation: Participation | None = None,
     ) -> Array:
         """System objective G of the episode for the weighted team ``agent_weights (N,)``."""
         return objective(summary, agent_weights, participation, self.coupling)

@@ -90,7 +90,7 @@ def closed_form_step_values(
     neg_top, _ = jax.lax.top_k(-masked, width)
     smallest = -neg_top
     if width < k + 1:
-        pad = jnp.full(smallest.shape[:1] + (k + 1 - width,), jnp.inf)
+        pad = jnp.full((*smallest.shape[:1], k + 1 - width), jnp.inf)
         smallest = jnp.concatenate([smallest, pad], axis=-1)
     kth = smallest[:, k - 1]
     sum_k = jnp.sum(jnp.where(jnp.isfinite(smallest[:, :k]), smallest[:, :k], 0.0), axis=-1)
@@ -163,7 +163,7 @@ def objective(
 
 
 def participation_of(summary: RoverSummary, viewer: Array) -> Participation:
-    """What rover ``viewer`` senses at each step: rovers within r_c (itself included), POIs within r_s."""
+    """What rover ``viewer`` senses per step: rovers within r_c (itself too), POIs within r_s."""
     agents = summary.rover_distance[:, viewer, :] <= summary.communication_radius
     agents = agents.at[:, viewer].set(True)
     targets = summary.poi_distance[:, :, viewer] <= summary.poi_sensing_radius

@@ -26,8 +26,16 @@ def render_frame(env: Any, params: Any, states: Sequence[Any], title: str = "") 
     poi_val = np.asarray(last.poi_values)
     observed = np.asarray(last.best_objective) > 0
     sizes = 30 + 40 * poi_val / max(float(poi_val.max(initial=1.0)), 1e-9) * 4
-    ax.scatter(poi_pos[:, 0], poi_pos[:, 1], s=sizes, c=np.where(observed, "#2ca02c", "#98df8a"),
-               edgecolors="#1b5e20", linewidths=0.8, zorder=2, label="POI")
+    ax.scatter(
+        poi_pos[:, 0],
+        poi_pos[:, 1],
+        s=sizes,
+        c=np.where(observed, "#2ca02c", "#98df8a"),
+        edgecolors="#1b5e20",
+        linewidths=0.8,
+        zorder=2,
+        label="POI",
+    )
     track = np.stack([np.asarray(s.positions) for s in states])  # (T, N, 2)
     colors = [f"C{i % 10}" for i in range(track.shape[1])]
     for i in range(track.shape[1]):

@@ -1,0 +1,83 @@
+"""Shared learner pieces: chunked driver, NaN stop, checkpoints, rollouts."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import spacemarl
+from spacemarl.algos.common.checkpoint import load_pytree, save_pytree
+from spacemarl.algos.common.driver import run_chunked
+from spacemarl.algos.common.rollout import record_episode, run_episode
+from spacemarl.envs.rover.heuristics import heuristic_policy
+
+
+def _counter_run(state: jax.Array, n: int) -> tuple[jax.Array, jax.Array]:
+    steps = state + jnp.arange(1, n + 1)
+    return state + n, steps
+
+
+def test_run_chunked_concatenates_chunks_and_calls_back() -> None:
+    seen: list[int] = []
+    state, metrics = run_chunked(
+        _counter_run, jnp.int32(0), 7, 3, progress=False, on_chunk=lambda d, s, m: seen.append(d)
+    )
+    assert int(state) == 7
+    np.testing.assert_array_equal(metrics, np.arange(1, 8))
+    assert seen == [3, 6, 7]
+
+
+def test_run_chunked_stops_on_nan_naming_the_metric() -> None:
+    def bad(state: jax.Array, n: int) -> tuple[jax.Array, dict[str, jax.Array]]:
+        return state, {"loss": jnp.full((n,), jnp.nan)}
+
+    with pytest.raises(FloatingPointError, match="loss"):
+        run_chunked(bad, jnp.int32(0), 4, 2, progress=False)
+
+
+def test_run_chunked_rejects_bad_sizes() -> None:
+    with pytest.raises(ValueError, match="chunk"):
+        run_chunked(_counter_run, jnp.int32(0), 4, 0, progress=False)
+
+
+def test_checkpoint_round_trip_is_exact(tmp_path: Path) -> None:
+    env, params = spacemarl.make("rover-v0")
+    state, _ = env.reset(jax.random.PRNGKey(0), params)
+    tree = {"state": state, "key": jax.random.PRNGKey(5), "step": jnp.int32(3)}
+    path = save_pytree(tmp_path / "ckpt.msgpack", tree)
+    assert not list(tmp_path.glob("*.tmp"))
+    back = load_pytree(path, tree)
+    for a, b in zip(jax.tree_util.tree_leaves(tree), jax.tree_util.tree_leaves(back), strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_run_episode_sums_rewards_to_the_episodic_credit() -> None:
+    env, params = spacemarl.make("rover-v0", reward="difference", max_steps=10)
+    policy = lambda obs, key: jnp.tile(jnp.array([0.3, 1.0]), (env.num_agents, 1))  # noqa: E731
+    result = jax.jit(lambda k: run_episode(env, params, policy, k))(jax.random.PRNGKey(0))
+    assert int(result.length) == 10
+    np.testing.assert_allclose(
+        np.asarray(result.returns), np.asarray(result.info.credit), rtol=1e-5, atol=1e-6
+    )
+    states, steps = record_episode(env, params, policy, jax.random.PRNGKey(0))
+    assert states.positions.shape == (11, env.num_agents, 2)
+    np.testing.assert_allclose(
+        float(steps.info.objective[-1]), float(result.info.objective), rtol=1e-6
+    )
+
+
+def test_heuristic_reaches_more_than_random_in_run_episode() -> None:
+    env, params = spacemarl.make("rover-v0", reward="global")
+    greedy = jax.jit(
+        lambda k: record_episode(env, params, lambda o, kk: jnp.zeros((env.num_agents, 2)), k)
+    )
+    del greedy
+    state, ts = env.reset(jax.random.PRNGKey(0), params)
+    step = jax.jit(env.step_env)
+    for t in range(env.max_steps):
+        state, ts = step(jax.random.PRNGKey(t), state, heuristic_policy(env, state, params), params)
+    assert float(ts.info.objective) > 10.0  # most of the 12 small POIs and the big one
