@@ -45,6 +45,9 @@ from spacemarl.envs.rover.env import RoverEnv, RoverParams, RoverState  # noqa: 
 from spacemarl.envs.rover.objective import metric_distance  # noqa: E402
 
 Array = jax.Array
+# Wall-clock by default; ``--cpu-time`` switches to this process's CPU time, which other
+# processes on the shared machine disturb far less (XLA:CPU runs these loops on one thread).
+CLOCK: Callable[[], float] = time.perf_counter
 
 
 # -- proposed replacements -------------------------------------------------------------------
@@ -276,16 +279,27 @@ def full_rollout(env: RoverEnv, batch: int, steps: int, step_fn: Callable | None
 
 
 def component_loop(fn: Callable, steps: int) -> Callable:
-    """Scan ``fn(state, params) -> array`` ``steps`` times; the output nudges the positions so
-    that nothing is loop-invariant."""
+    """Scan ``fn(state, key, params) -> pytree`` ``steps`` times with a fresh key each step.
 
-    def run(state: Any, params: Any) -> Any:
-        def body(s: Any, _: Any) -> Any:
-            out = fn(s, params)
-            flat = out.reshape(out.shape[0], -1)
-            return s.replace(positions=s.positions + 1e-7 * flat[:, :1, None]), None
+    The sum of every output leaf per environment nudges the positions and headings, so that no
+    part of ``fn`` is loop-invariant (hoisted) or dead (eliminated).
+    """
 
-        return jax.lax.scan(body, state, None, length=steps)[0]
+    def run(state: Any, key: Array, params: Any) -> Any:
+        def body(carry: Any, i: Array) -> Any:
+            s = carry
+            out = fn(s, jax.random.fold_in(key, i), params)
+            total = sum(
+                jnp.sum(x.astype(jnp.float32).reshape(x.shape[0], -1), axis=-1)
+                for x in jax.tree_util.tree_leaves(out)
+            )
+            s = s.replace(
+                positions=s.positions + 1e-7 * total[:, None, None],
+                headings=s.headings + 1e-7 * total[:, None],
+            )
+            return s, None
+
+        return jax.lax.scan(body, state, jnp.arange(steps))[0]
 
     return jax.jit(run)
 
@@ -297,9 +311,9 @@ def interleaved(cases: dict[str, tuple[Callable, tuple]], rounds: int) -> dict[s
     times: dict[str, list[float]] = {name: [] for name in cases}
     for _ in range(rounds):
         for name, (fn, args) in cases.items():
-            t0 = time.perf_counter()
+            t0 = CLOCK()
             jax.block_until_ready(fn(*args))
-            times[name].append(time.perf_counter() - t0)
+            times[name].append(CLOCK() - t0)
     return times
 
 
@@ -361,9 +375,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--steps", type=int, default=40)
     p.add_argument("--rounds", type=int, default=5)
     p.add_argument("--quick", action="store_true")
+    p.add_argument("--cpu-time", action="store_true", help="time by process CPU time")
     p.add_argument("--skip", default="", help="comma list of: check,components,full,matched")
     args = p.parse_args(argv)
     rounds = 3 if args.quick else args.rounds
+    global CLOCK
+    if args.cpu_time:
+        CLOCK = time.process_time
     skip = set(args.skip.split(","))
     B, T = args.batch, args.steps
     print(f"jax {jax.__version__} {jax.default_backend()}; load {open('/proc/loadavg').read().split()[:3]}")
@@ -383,31 +401,74 @@ def main(argv: list[str] | None = None) -> int:
 
     if "components" not in skip:
         V = jax.vmap  # noqa: N806
+        env_g, _ = build(ObserveGated, ov)
 
         def comp(f: Callable) -> tuple[Callable, tuple]:
-            return component_loop(f, T), (state, params)
+            return component_loop(f, T), (state, jax.random.PRNGKey(7), params)
 
-        cases = {
-            "sense: einsum over one-hot sectors (orig)": comp(
-                lambda s, p: V(lambda x: env0.sense(x, p))(s)),
-            "sense: split xy + where-sums (3)": comp(lambda s, p: V(lambda x: sense_opt(env1, x, p))(s)),
-            "observe: sense + noise draws (orig)": comp(
-                lambda s, p: V(lambda k, x: env0._observe(k, x, p))(step_keys, s)),
-            "observe: draws behind lax.cond (1)": comp(
-                lambda s, p: V(lambda k, x: ObserveGated._observe(env1, k, x, p))(step_keys, s)),
-            "step values D: top_k = sort (orig)": comp(
-                lambda s, p: V(lambda x: env0._step_values(x, p)[1])(s)),
-            "step values D: min + tie count (2)": comp(
-                lambda s, p: V(lambda x: ValuesSortFree._step_values(env1, x, p)[1])(s)),
-            "move (cos, sin, arctan2)": comp(
-                lambda s, p: V(lambda x, a: env0.move(x.positions, x.headings, a, x.alive, p)[0])(
-                    s, actions)),
-            "reset_env (orig)": comp(lambda s, p: V(lambda k: env0.reset_env(k, p)[1].obs)(step_keys)),
-            "reset_env (1 + 3)": comp(lambda s, p: V(lambda k: env1.reset_env(k, p)[1].obs)(step_keys)),
-            "sample_actions": comp(lambda s, p: V(lambda k: sample_actions(env0, k, ts, p))(step_keys)),
+        def keys_of(k: Array) -> Array:
+            return jax.random.split(k, B)
+
+        pairs = {
+            "sense": (
+                lambda s, k, p: V(lambda x: env0.sense(x, p))(s),
+                lambda s, k, p: V(lambda x: sense_opt(env1, x, p))(s),
+                "einsum over one-hot → split xy + where-sums (3)",
+            ),
+            "observe (sense + noise draws)": (
+                lambda s, k, p: V(lambda kk, x: env0._observe(kk, x, p))(keys_of(k), s),
+                lambda s, k, p: V(lambda kk, x: env_g._observe(kk, x, p))(keys_of(k), s),
+                "draws behind lax.cond (1)",
+            ),
+            "step values D (C=11, M=20)": (
+                lambda s, k, p: V(lambda x: env0._step_values(x, p))(s),
+                lambda s, k, p: V(lambda x: env1._step_values(x, p))(s),
+                "top_k (sort) → min + tie count (2)",
+            ),
+            "move": (
+                lambda s, k, p: V(lambda x, a: env0.move(x.positions, x.headings, a, x.alive, p))(
+                    s, jax.random.uniform(k, (B, env0.num_agents, 2), minval=-1, maxval=1)),
+                None,
+                "",
+            ),
+            "reset_env": (
+                lambda s, k, p: V(lambda kk: env0.reset_env(kk, p))(keys_of(k)),
+                lambda s, k, p: V(lambda kk: env1.reset_env(kk, p))(keys_of(k)),
+                "(1 + 3)",
+            ),
+            "sample_actions (+ split(k, B))": (
+                lambda s, k, p: V(lambda kk: sample_actions(env0, kk, ts, p))(keys_of(k)),
+                None,
+                "",
+            ),
+            "split(k, B) alone": (lambda s, k, p: jax.random.key_data(keys_of(k)), None, ""),
+            "step_env (no auto-reset)": (
+                lambda s, k, p: V(env0.step_env, in_axes=(0, 0, 0, None))(keys_of(k), s, actions, p),
+                lambda s, k, p: V(env1.step_env, in_axes=(0, 0, 0, None))(keys_of(k), s, actions, p),
+                "(1 + 2 + 3)",
+            ),
+            "env.step (auto-reset)": (
+                lambda s, k, p: V(env0.step, in_axes=(0, 0, 0, None))(keys_of(k), s, actions, p),
+                lambda s, k, p: V(env1.step, in_axes=(0, 0, 0, None))(keys_of(k), s, actions, p),
+                "(1 + 2 + 3)",
+            ),
         }
-        report("components, 10 rovers / 20 POIs, D", interleaved(cases, rounds), B, T,
-               "sense: einsum over one-hot sectors (orig)")
+        cases: dict[str, tuple[Callable, tuple]] = {}
+        for name, (orig, new, _) in pairs.items():
+            cases[name + " | orig"] = comp(orig)
+            if new is not None:
+                cases[name + " | new"] = comp(new)
+        times = interleaved(cases, rounds)
+        print(f"\ncomponents, 10 rovers / 20 POIs, D (batch {B}, {T} steps/call, {rounds} rounds; "
+              "ms per step, min [median])")
+        for name, (_, new, label) in pairs.items():
+            t0 = times[name + " | orig"]
+            line = f"  {name:32s} {min(t0) / T * 1e3:8.2f} [{statistics.median(t0) / T * 1e3:7.2f}]"
+            if new is not None:
+                t1 = times[name + " | new"]
+                line += (f"  →{min(t1) / T * 1e3:8.2f} [{statistics.median(t1) / T * 1e3:7.2f}]"
+                         f"  {min(t0) / min(t1):5.2f}×  {label}")
+            print(line)
 
     if "full" not in skip:
         variants: dict[str, tuple[Callable, tuple]] = {}

@@ -181,7 +181,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from spacemarl import bench
+    import spacemarl.bench as bench
 
     batches = tuple(int(b) for b in args.batches.split(","))
     result = bench.bench_env(
