@@ -87,3 +87,31 @@ def test_eval_on_a_folder_without_policies(
 ) -> None:
     assert main(["eval", str(tmp_path)]) == 2
     assert "no policies" in capsys.readouterr().err
+
+
+def test_set_passes_environment_settings_and_rejects_unknown_ones(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    base = [
+        "train",
+        "--seeds",
+        "1",
+        "--generations",
+        "1",
+        "--chunk",
+        "1",
+        "--population-size",
+        "2",
+        "--eval-episodes",
+        "1",
+        "--out",
+        str(tmp_path),
+        "--no-progress",
+    ]
+    assert main([*base, "--set", "no_such_setting=3"]) == 2
+    assert "no_such_setting" in capsys.readouterr().err
+    assert main([*base, "--set", "communication_radius"]) == 2
+    assert "NAME=VALUE" in capsys.readouterr().err
+    assert main([*base, "--set", "observation_radius=-1"]) == 2
+    err = capsys.readouterr().err
+    assert "observation_radius" in err and "-1" in err

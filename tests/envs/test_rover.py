@@ -290,7 +290,7 @@ def with_fields(**fields):
 
 
 def test_dead_at_start_everything_stops():
-    env, _, _, run = short_env()
+    _, _, _, run = short_env()
     start, first, states, steps = run(
         with_fields(dead_at_start_prob=1.0), jax.random.PRNGKey(1), fixed_actions()
     )
@@ -309,9 +309,9 @@ def test_dead_at_start_everything_stops():
 
 
 def test_sensor_dropout_and_noise():
-    env, params, _, run = short_env()
+    _, params, _, run = short_env()
     key, actions = jax.random.PRNGKey(2), fixed_actions(1)
-    _, first, _, clean = run(params, key, actions)
+    _, _, _, clean = run(params, key, actions)
     assert np.asarray(clean.obs).max() > 0
     _, first_d, states, dropped = run(with_fields(sensor_dropout=1.0), key, actions)
     assert np.asarray(states.alive).all()
@@ -334,7 +334,7 @@ def test_sensor_dropout_and_noise():
 
 
 def test_failure_prob_one_kills_every_rover_at_its_step():
-    env, _, _, run = short_env()
+    _, _, _, run = short_env()
     start, first, states, steps = run(
         with_fields(failure_prob=1.0), jax.random.PRNGKey(3), fixed_actions(2)
     )
@@ -359,7 +359,7 @@ def test_failure_prob_one_kills_every_rover_at_its_step():
 
 
 def test_failure_prob_half_fails_about_half():
-    env, _, _, run = short_env()
+    _, _, _, run = short_env()
     params = with_fields(failure_prob=0.5)
     keys = jax.random.split(jax.random.PRNGKey(4), 16)
     fails = [np.asarray(run(params, k, fixed_actions())[0].fail_step) <= T_SHORT for k in keys]
@@ -367,7 +367,7 @@ def test_failure_prob_half_fails_about_half():
 
 
 def test_same_key_same_result_and_keys_differ():
-    env, params, _, run = short_env()
+    _, params, _, run = short_env()
     a = run(params, jax.random.PRNGKey(5), fixed_actions())
     b = run(params, jax.random.PRNGKey(5), fixed_actions())
     for x, y in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b), strict=True):
@@ -377,7 +377,7 @@ def test_same_key_same_result_and_keys_differ():
 
 
 def test_batched_equals_unbatched():
-    env, params, rollout, run = short_env()
+    _, params, rollout, run = short_env()
     keys = jax.random.split(jax.random.PRNGKey(7), 3)
     actions = jnp.stack([fixed_actions(s) for s in range(3)])
     batched = jax.jit(jax.vmap(rollout, in_axes=(None, 0, 0)))(params, keys, actions)
@@ -483,21 +483,28 @@ def test_make_rover_overrides_and_errors():
 
 
 # -- conformance ---------------------------------------------------------------------------
-@pytest.mark.parametrize("preset", ["paper-fig4", "random", "coupled"])
-def test_check_env_every_preset(preset):
-    env, params = make_rover(preset)
-    check_env(env, params)
+# every preset and every reward structure, at five check_env calls (each compiles a lot): the
+# three presets as they are, and the two remaining structures on a shortened coupled preset
+CHECK_CASES = [
+    ("paper-fig4", {}),  # reward: difference (the default)
+    ("random", {"reward": "global"}),
+    ("coupled", {"reward": "dpp"}),
+    ("coupled", {"reward": "local", "max_steps": 4, "failure_prob": 0.3}),
+    ("coupled", {"reward": "difference_po", "max_steps": 4, "communication_radius": 8.0}),
+]
 
 
-def test_check_env_every_reward_structure():
-    # one preset, short episodes, every structure other than the default (checked above)
-    for structure in REWARD_STRUCTURES:
-        if structure == "difference":
-            continue
-        env, params = make_rover(
-            "coupled", reward=structure, max_steps=4, communication_radius=8.0, failure_prob=0.2
-        )
-        check_env(env, params, batch=2)
+def test_check_cases_cover_every_preset_and_structure():
+    from spacemarl.envs.rover import PRESETS
+
+    assert {p for p, _ in CHECK_CASES} == set(PRESETS)
+    assert {kw.get("reward", "difference") for _, kw in CHECK_CASES} == set(REWARD_STRUCTURES)
+
+
+@pytest.mark.parametrize(("preset", "overrides"), CHECK_CASES, ids=lambda x: str(x))
+def test_check_env(preset, overrides):
+    env, params = make_rover(preset, **overrides)
+    check_env(env, params, batch=2)
 
 
 # -- baselines and rendering ----------------------------------------------------------------

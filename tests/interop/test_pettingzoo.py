@@ -467,8 +467,8 @@ def test_toy_termination_and_failure(toy_env: ToyEnv) -> None:
 
 
 def test_truncation_through_an_auto_resetting_wrapper() -> None:
-    # Wrapper.step_env delegates to the auto-resetting public step; the adapter still ends the
-    # episode at max_steps and returns the true last observation.
+    # Wrapper.step_env steps the wrapped env without auto-reset; the adapter ends the episode
+    # at max_steps, returns the true last observation, and the statistics are published.
     env = EpisodeStatistics(ToyEnv(max_steps=3, terminate_at=100))
     adapter = SpacemarlParallelEnv(env, env.default_params())
     adapter.reset(seed=0)

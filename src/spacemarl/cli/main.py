@@ -58,7 +58,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     spec = TrainSpec(
         env_id=options.env,
         preset=options.preset,
-        overrides={"reward": options.reward},
+        overrides={**parse_settings(args.set), "reward": options.reward},
         config=config,
         seeds=options.seeds,
         generations=options.generations,
@@ -77,6 +77,20 @@ def _cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def parse_settings(items: list[str] | None) -> dict[str, Any]:
+    """``["name=value", …]`` → a dict; values are read as JSON (numbers, lists, true/false)."""
+    settings: dict[str, Any] = {}
+    for item in items or []:
+        name, sep, text = item.partition("=")
+        if not sep or not name.strip():
+            raise ValueError(f"--set {item!r}: expected NAME=VALUE, e.g. communication_radius=10")
+        try:
+            settings[name.strip()] = json.loads(text)
+        except json.JSONDecodeError:
+            settings[name.strip()] = text
+    return settings
+
+
 def _cmd_eval(args: argparse.Namespace) -> int:
     from spacemarl.experiments.training import evaluate_teams, find_policies, load_policies
 
@@ -91,7 +105,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 
 
 def _cmd_render(args: argparse.Namespace) -> int:
-    from spacemarl.analysis.style import save_gif
+    from spacemarl.core.style import save_gif
 
     target = Path(args.target)
     if target.is_dir():
@@ -103,28 +117,30 @@ def _cmd_render(args: argparse.Namespace) -> int:
         )
 
         paths = find_policies(target)
-        if args.policy not in ("heuristic", "random"):
-            paths = [p for p in paths if p.stem == args.policy]
+        wanted = args.policy or "best"
+        if wanted != "best":
+            paths = [p for p in paths if p.stem == wanted]
             if not paths:
-                raise SystemExit(f"render: no policy named {args.policy!r} in {target}")
-        loaded = load_policies(paths[0])
-        finals = evaluate_teams(loaded.algo, loaded.params, loaded.teams)
-        best = int(np.argmax(finals))
+                names = [p.stem for p in find_policies(target)]
+                raise ValueError(f"render: no policy named {wanted!r} in {target}; have {names}")
+        # the best seed of the best policy file, by G on the fixed evaluation episodes
+        candidates = []
+        for path in paths:
+            loaded = load_policies(path)
+            finals = evaluate_teams(loaded.algo, loaded.params, loaded.teams)
+            candidates.append((float(finals.max()), int(np.argmax(finals)), loaded))
+        _, best, loaded = max(candidates, key=lambda c: c[0])
         states = record_team(loaded.algo, loaded.params, loaded.teams[best], seed=args.seed)
-        frames = (
-            [loaded.env.render_history(states[: t + 1], loaded.params) for t in range(len(states))]
-            if hasattr(loaded.env, "render_history")
-            else [_frame(loaded.env, loaded.params, states, t) for t in range(len(states))]
-        )
+        frames = [_frame(loaded.env, loaded.params, states, t) for t in range(len(states))]
         out = args.out or str(target / "figures" / f"{loaded.name}.gif")
         print(save_gif(frames, out))
         return 0
     from spacemarl.core.registry import make
 
     env, params = make(args.target, args.preset)
-    states = _scripted_episode(env, params, args.policy, args.seed)
+    states = _scripted_episode(env, params, args.policy or "heuristic", args.seed)
     frames = [_frame(env, params, states, t) for t in range(len(states))]
-    print(save_gif(frames, args.out or f"{env.name}_{args.policy}.gif"))
+    print(save_gif(frames, args.out or f"{env.name}_{args.policy or 'heuristic'}.gif"))
     return 0
 
 
@@ -206,6 +222,13 @@ def build_parser() -> argparse.ArgumentParser:
     p_train = sub.add_parser("train", help="train CCEA teams (seeds vmapped)")
     add_config_arguments(p_train, TrainOptions)
     add_config_arguments(p_train, CCEAConfig)
+    p_train.add_argument(
+        "--set",
+        action="append",
+        metavar="NAME=VALUE",
+        help="an environment setting (constructor argument or parameter field), repeatable, "
+        "e.g. --set communication_radius=10 --set max_steps=30",
+    )
     p_train.add_argument("--no-progress", action="store_true", help="no progress bar")
     p_train.set_defaults(func=_cmd_train)
 
@@ -220,8 +243,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p_render.add_argument(
         "--policy",
-        default="heuristic",
-        help="heuristic | random for an env id; a policy name (e.g. difference) for a run",
+        default=None,
+        help="heuristic | random for an environment id (default heuristic); for a run folder "
+        "a policy name such as paper-fig4-difference (default: the best one)",
     )
     p_render.add_argument("--out", default=None, help="output GIF path")
     p_render.add_argument("--seed", type=int, default=0, help="episode seed (default: 0)")
@@ -261,7 +285,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args))
-    except (ValueError, KeyError, FileNotFoundError) as err:
+    except (ValueError, KeyError, TypeError, FileNotFoundError) as err:
         print(f"spacemarl {args.command}: error: {err}", file=sys.stderr)
         return 2
 

@@ -1,4 +1,10 @@
-"""Environment wrappers with typed states and infos: episode statistics, agent ids, global state."""
+"""Environment wrappers with typed states and infos: episode statistics, agent ids, global state.
+
+A wrapper transforms what the wrapped environment returns. It does so on both paths: the
+public ``step`` (which auto-resets, through the wrapped environment's own ``step``) and
+``step_env`` (no auto-reset, for drivers such as the PettingZoo adapter that manage episodes
+themselves), so a wrapped environment honours the whole contract.
+"""
 
 from __future__ import annotations
 
@@ -17,7 +23,7 @@ Array = jax.Array
 
 
 class Wrapper(MultiAgentEnv[Any, Any]):
-    """Delegates everything to ``env``; subclasses override the public ``reset``/``step``."""
+    """Delegates to ``env``; subclasses override :meth:`wrap_reset` and :meth:`wrap_step`."""
 
     def __init__(self, env: MultiAgentEnv[Any, Any]) -> None:
         self.env = env
@@ -26,25 +32,47 @@ class Wrapper(MultiAgentEnv[Any, Any]):
         self.name = env.name
         self.supports_render = env.supports_render
 
+    # -- what a wrapper changes --------------------------------------------------------------
+    def wrap_reset(
+        self, key: Array, inner: tuple[Any, TimeStep], params: Any
+    ) -> tuple[Any, TimeStep]:
+        """This wrapper's state and time step after the wrapped environment reset."""
+        del key, params
+        return inner
+
+    def wrap_step(
+        self, state: Any, inner: tuple[Any, TimeStep], params: Any
+    ) -> tuple[Any, TimeStep]:
+        """This wrapper's next state and time step from its ``state`` and the inner result."""
+        del state, params
+        return inner
+
+    def unwrap_state(self, state: Any) -> Any:
+        """The wrapped environment's state inside this wrapper's state (itself if none added)."""
+        return state
+
+    # -- the contract, on both paths ---------------------------------------------------------
     def default_params(self) -> Any:
         """The wrapped environment's default parameters."""
         return self.env.default_params()
 
     def reset_env(self, key: Array, params: Any) -> tuple[Any, TimeStep]:
-        """Delegate to the wrapped environment's public ``reset``."""
-        return self.reset(key, params)
+        """Reset the wrapped environment (``reset_env``) and transform the result."""
+        return self.wrap_reset(key, self.env.reset_env(key, params), params)
 
     def step_env(self, key: Array, state: Any, actions: Array, params: Any) -> tuple[Any, TimeStep]:
-        """Delegate to the wrapped environment's public ``step``."""
-        return self.step(key, state, actions, params)
+        """Step the wrapped environment without auto-reset and transform the result."""
+        inner = self.env.step_env(key, self.unwrap_state(state), actions, params)
+        return self.wrap_step(state, inner, params)
 
     def reset(self, key: Array, params: Any) -> tuple[Any, TimeStep]:
-        """Reset the wrapped environment."""
-        return self.env.reset(key, params)
+        """Reset the wrapped environment and transform the result."""
+        return self.wrap_reset(key, self.env.reset(key, params), params)
 
     def step(self, key: Array, state: Any, actions: Array, params: Any) -> tuple[Any, TimeStep]:
-        """Step the wrapped environment (which auto-resets)."""
-        return self.env.step(key, state, actions, params)
+        """Step the wrapped environment (which auto-resets) and transform the result."""
+        inner = self.env.step(key, self.unwrap_state(state), actions, params)
+        return self.wrap_step(state, inner, params)
 
     def observation_spec(self, params: Any) -> Space:
         """The wrapped environment's observation spec."""
@@ -57,10 +85,6 @@ class Wrapper(MultiAgentEnv[Any, Any]):
     def global_state(self, state: Any, params: Any) -> Array:
         """The wrapped environment's global state."""
         return self.env.global_state(self.unwrap_state(state), params)
-
-    def unwrap_state(self, state: Any) -> Any:
-        """The wrapped environment's state inside this wrapper's state (itself if none added)."""
-        return state
 
     def render(self, state: Any, params: Any) -> Any:
         """Render the wrapped environment."""
@@ -96,22 +120,25 @@ class EpisodeStatsInfo:
 class EpisodeStatistics(Wrapper):
     """Accumulates each agent's undiscounted return and the episode length."""
 
-    def reset(self, key: Array, params: Any) -> tuple[EpisodeStatsState, TimeStep]:
-        """Reset with zeroed statistics."""
-        env_state, ts = self.env.reset(key, params)
+    def wrap_reset(
+        self, key: Array, inner: tuple[Any, TimeStep], params: Any
+    ) -> tuple[EpisodeStatsState, TimeStep]:
+        """Zeroed statistics around the inner state."""
+        env_state, ts = inner
         zeros = jnp.zeros((self.num_agents,), jnp.float32)
         state = EpisodeStatsState(env_state, zeros, jnp.int32(0), zeros, jnp.int32(0))
         info = EpisodeStatsInfo(ts.info, zeros, jnp.int32(0), jnp.asarray(False))
         return state, dataclasses.replace(ts, info=info)
 
-    def step(
-        self, key: Array, state: EpisodeStatsState, actions: Array, params: Any
+    def wrap_step(
+        self, state: EpisodeStatsState, inner: tuple[Any, TimeStep], params: Any
     ) -> tuple[EpisodeStatsState, TimeStep]:
-        """Step and update the statistics; they restart with each new episode."""
-        env_state, ts = self.env.step(key, state.env_state, actions, params)
+        """Add the step's reward; when the episode ends, publish and restart the totals."""
+        env_state, ts = inner
         ret = state.episode_return + ts.reward
         length = state.episode_length + 1
-        done = ts.done
+        # on the step_env path (no auto-reset) the time limit is not yet in ts.truncated
+        done = ts.done | (env_state.time >= self.max_steps)
         last_return = jnp.where(done, ret, state.last_return)
         last_length = jnp.where(done, length, state.last_length)
         new_state = EpisodeStatsState(
@@ -140,15 +167,17 @@ class AgentIds(Wrapper):
             final_obs=jnp.concatenate([ts.final_obs, ids], axis=-1),
         )
 
-    def reset(self, key: Array, params: Any) -> tuple[Any, TimeStep]:
-        """Reset and append ids."""
-        state, ts = self.env.reset(key, params)
-        return state, self._add_ids(ts)
+    def wrap_reset(
+        self, key: Array, inner: tuple[Any, TimeStep], params: Any
+    ) -> tuple[Any, TimeStep]:
+        """Append ids to the first observation."""
+        return inner[0], self._add_ids(inner[1])
 
-    def step(self, key: Array, state: Any, actions: Array, params: Any) -> tuple[Any, TimeStep]:
-        """Step and append ids."""
-        state, ts = self.env.step(key, state, actions, params)
-        return state, self._add_ids(ts)
+    def wrap_step(
+        self, state: Any, inner: tuple[Any, TimeStep], params: Any
+    ) -> tuple[Any, TimeStep]:
+        """Append ids to the observations."""
+        return inner[0], self._add_ids(inner[1])
 
     def observation_spec(self, params: Any) -> Space:
         """The inner observation spec widened by ``n_agents``."""
@@ -169,16 +198,19 @@ class GlobalStateInfo:
 class GlobalState(Wrapper):
     """Puts ``env.global_state`` of the state that ``obs`` describes into the info."""
 
-    def reset(self, key: Array, params: Any) -> tuple[Any, TimeStep]:
-        """Reset and attach the global state."""
-        state, ts = self.env.reset(key, params)
-        return state, dataclasses.replace(
-            ts, info=GlobalStateInfo(ts.info, self.global_state(state, params))
-        )
+    def _attach(self, inner: tuple[Any, TimeStep], params: Any) -> tuple[Any, TimeStep]:
+        state, ts = inner
+        info = GlobalStateInfo(ts.info, self.env.global_state(state, params))
+        return state, dataclasses.replace(ts, info=info)
 
-    def step(self, key: Array, state: Any, actions: Array, params: Any) -> tuple[Any, TimeStep]:
-        """Step and attach the global state."""
-        state, ts = self.env.step(key, state, actions, params)
-        return state, dataclasses.replace(
-            ts, info=GlobalStateInfo(ts.info, self.global_state(state, params))
-        )
+    def wrap_reset(
+        self, key: Array, inner: tuple[Any, TimeStep], params: Any
+    ) -> tuple[Any, TimeStep]:
+        """Attach the first state's global state."""
+        return self._attach(inner, params)
+
+    def wrap_step(
+        self, state: Any, inner: tuple[Any, TimeStep], params: Any
+    ) -> tuple[Any, TimeStep]:
+        """Attach the next state's global state."""
+        return self._attach(inner, params)

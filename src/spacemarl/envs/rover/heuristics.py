@@ -6,6 +6,7 @@ import jax
 import jax.numpy as jnp
 
 from spacemarl.envs.rover.env import RoverEnv, RoverParams, RoverState
+from spacemarl.envs.rover.objective import metric_distance
 
 Array = jax.Array
 
@@ -17,7 +18,7 @@ def assign_pois(env: RoverEnv, state: RoverState, params: RoverParams) -> Array:
     """
     diff = state.poi_positions[None, :, :] - state.positions[:, None, :]
     d2 = jnp.sum(diff * diff, axis=-1)  # (N, M)
-    score = state.poi_values[None, :] / jnp.maximum(d2, jnp.square(params.delta_min))
+    score = state.poi_values[None, :] / metric_distance(d2, params.delta_min, env.distance_metric)
 
     def pick(claimed: Array, i: Array) -> tuple[Array, Array]:
         free = jnp.where(jnp.all(claimed), jnp.zeros_like(claimed), claimed)
@@ -36,10 +37,10 @@ def heuristic_policy(env: RoverEnv, state: RoverState, params: RoverParams) -> A
     forward = cos * delta[:, 0] + sin * delta[:, 1]
     lateral = -sin * delta[:, 0] + cos * delta[:, 1]
     distance = jnp.sqrt(forward**2 + lateral**2)
-    speed = jnp.minimum(1.0, distance / params.step_scale)
     norm = jnp.maximum(jnp.maximum(jnp.abs(forward), jnp.abs(lateral)), 1e-9)
-    # a unit action along the target direction, shortened on arrival
-    scale = jnp.where(distance > 0, speed * distance / norm / jnp.maximum(distance, 1e-9), 0.0)
+    # a unit action (largest component 1) along the target direction; on arrival the exact
+    # displacement (lateral, forward) / step_scale, so that the rover stops on the POI
+    scale = jnp.where(distance > 0, jnp.minimum(1.0 / norm, 1.0 / params.step_scale), 0.0)
     return jnp.clip(jnp.stack([lateral * scale, forward * scale], axis=-1), -1.0, 1.0)
 
 
