@@ -451,6 +451,32 @@ def test_wrappers_episode_statistics_agent_ids_global_state():
     assert np.asarray(times).tolist() == [1, 2, 0, 1, 2, 0, 1]
 
 
+def test_wrappers_on_the_step_env_path():
+    """``step_env`` (no auto-reset, for drivers that manage episodes) is wrapped too."""
+    env = GlobalState(AgentIds(EpisodeStatistics(Toy(n=2, max_steps=3))))
+    params = ToyParams()
+    state, first = env.reset_env(jax.random.PRNGKey(4), params)
+    assert first.obs.shape == (2, 4) and int(first.info.env.episode_length) == 0
+    actions = jnp.full((2, 1), 0.25, jnp.float32)
+    rewards, flags = [], []
+    for t in range(3):
+        state, ts = env.step_env(jax.random.PRNGKey(t), state, actions, params)
+        assert ts.obs.shape == (2, 4)
+        np.testing.assert_array_equal(np.asarray(ts.obs)[:, 2:], np.eye(2))
+        np.testing.assert_allclose(np.asarray(ts.info.global_state)[0], np.asarray(ts.obs)[:, 0])
+        rewards.append(np.asarray(ts.reward))
+        flags.append(bool(ts.info.env.returned_episode))
+    assert flags == [False, False, True]  # the time limit ends the episode for the statistics
+    np.testing.assert_allclose(np.asarray(ts.info.env.episode_return), np.sum(rewards, 0))
+    assert int(ts.info.env.episode_length) == 3
+    assert not bool(ts.truncated)  # no auto-reset on this path: the driver sees time == 3
+    assert int(state.time) == 3
+
+
+def test_check_env_passes_wrapped_toy():
+    check_env(GlobalState(AgentIds(EpisodeStatistics(Toy()))), ToyParams())
+
+
 def test_agent_ids_needs_flat_box():
     class DiscreteObs(Toy):
         def observation_spec(self, params):

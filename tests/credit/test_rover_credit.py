@@ -365,7 +365,7 @@ ROLLOUT_CASES = {
         "max_steps": 8,
         "observation_radius": 10.0,
         "communication_radius": 6.0,
-        "poi_sensing_radius": 12.0,
+        "poi_sensing_radius": 7.0,
         "start_radius": 8.0,
         "failure_prob": 0.3,
     },
@@ -401,7 +401,15 @@ def rollout_fn(preset: str, structure: str):
         def body(state, inp):
             step, a = inp
             state, ts = env.step_env(jax.random.fold_in(key, step), state, a, params)
-            out = (state.positions, state.alive, ts.reward, ts.info.credit, ts.info.objective)
+            info = ts.info
+            out = (
+                state.positions,
+                state.alive,
+                ts.reward,
+                info.credit,
+                info.objective,
+                info.pois_observed,
+            )
             return state, out
 
         final, out = jax.lax.scan(body, state, (jnp.arange(t), actions))
@@ -431,7 +439,7 @@ def test_rollout_rewards_telescope_to_episodic_credit(preset, structure):
         rng = np.random.default_rng(seed)
         actions = jnp.asarray(rng.uniform(-1.5, 1.5, (t, n, 2)), jnp.float32)
         final, out, episodic, running = run(jax.random.PRNGKey(seed), actions)
-        positions, alive, reward, info_credit, objective = (np.asarray(x) for x in out)
+        positions, alive, reward, info_credit, objective, observed = (np.asarray(x) for x in out)
         episodic = np.asarray(episodic)
         # Σ_t r_t = the episodic credit of the recorded trajectory = info.credit at the end
         np.testing.assert_allclose(reward.sum(0), episodic, rtol=RTOL, atol=ATOL)
@@ -455,6 +463,18 @@ def test_rollout_rewards_telescope_to_episodic_credit(preset, structure):
         )
         g_running = [ref.G(rs.prefix(s + 1)) for s in range(t)]
         np.testing.assert_allclose(objective, g_running, rtol=RTOL, atol=ATOL)
+        # pois_observed: POIs with a non-zero value in the episode so far
+        m = len(rs.poi_values)
+        for s in (t // 2, t - 1):
+            per_poi = [
+                ref.team_value(
+                    rs.prefix(s + 1),
+                    rs.prefix(s + 1).entries(),
+                    targets=np.eye(m, dtype=bool)[j][None].repeat(s + 1, 0),
+                )
+                for j in range(m)
+            ]
+            assert observed[s] == sum(v > 0 for v in per_poi)
         if seed == 0:
             assert np.abs(episodic).max() > 0, "degenerate rollout: nobody scored"
             assert not alive.all(), "failure_prob 0.3 left every rover alive"

@@ -129,6 +129,18 @@ def test_sensor_ignores_dead_rovers():
     np.testing.assert_allclose(obs[0, 4:], [0.5, 0, 0.75, 0], rtol=1e-6)
 
 
+def test_more_sectors_split_the_turn_counter_clockwise():
+    env = RoverEnv(n_rovers=1, n_pois=8, max_steps=5, reward="global", n_sectors=8)
+    assert env.observation_spec(params_for(env)).shape == (16,)
+    angles = np.deg2rad(22.5 + 45.0 * np.arange(8)) + 0.4  # heading 0.4: body-frame angles
+    pois = 10.0 + 2.0 * np.stack([np.cos(angles), np.sin(angles)], -1)
+    values = 2.0 ** np.arange(8)
+    state = state_of(env, [[10.0, 10.0]], [0.4], pois, values)
+    obs = np.asarray(jax.jit(env.sense)(state, params_for(env)))
+    np.testing.assert_allclose(obs[0, 8:], values / 4.0, rtol=1e-5)
+    np.testing.assert_allclose(obs[0, :8], 0.0)
+
+
 @pytest.mark.parametrize("metric", ["squared", "linear"])
 def test_sensor_matches_reference(metric):
     n, m = 5, 4
@@ -531,6 +543,28 @@ def test_heuristic_beats_random_on_paper_fig4():
     assert (heuristic > 10.0).all(), heuristic
     acts = np.asarray(random_policy(env, jax.random.PRNGKey(1)))
     assert acts.shape == (8, 2) and (np.abs(acts) <= 1).all() and acts.std() > 0.3
+
+
+def test_heuristic_full_speed_then_stops_on_the_poi():
+    env = RoverEnv(n_rovers=2, n_pois=1, max_steps=5, reward="global")
+    params = params_for(env)
+    state = state_of(env, [[10.0, 10.0], [2.0, 3.0]], [0.0, 1.0], [[10.3, 10.3]], [1.0])
+
+    @jax.jit
+    def act_and_move(state, params):
+        a = heuristic_policy(env, state, params)
+        return a, env.move(state.positions, state.headings, a, state.alive, params)
+
+    a, (pos, _) = act_and_move(state, params)
+    a, pos = np.asarray(a), np.asarray(pos)
+    np.testing.assert_allclose(pos[0], [10.3, 10.3], atol=1e-5)  # arrives, no overshoot
+    assert np.abs(a[1]).max() == pytest.approx(1.0)  # far away: a unit action
+    towards = np.array([10.3, 10.3]) - np.array([2.0, 3.0])
+    step = pos[1] - np.array([2.0, 3.0])
+    assert np.linalg.norm(step) >= 1.0
+    cross = towards[0] * step[1] - towards[1] * step[0]
+    assert abs(cross) < 1e-4 * np.linalg.norm(towards)  # straight at it
+    assert np.dot(towards, step) > 0
 
 
 def test_render_rgb_frame():
