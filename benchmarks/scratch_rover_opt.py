@@ -80,15 +80,59 @@ def two_smallest(masked: Array) -> tuple[Array, Array]:
     return s1, s2
 
 
+def smallest_sorted_reduce(masked: Array, width: int) -> Array:
+    """As :func:`smallest_sorted`, in ONE variadic ``lax.reduce`` over the last axis.
+
+    The reduction carries the ``width`` smallest so far as a sorted tuple; two tuples merge by
+    the order-statistic identity ``c_j = min_i max(a_{i-1}, b_{j-i})`` (``a_{-1} = -inf``), an
+    associative and commutative combine, so XLA may reduce in any order.
+    """
+    inf = jnp.asarray(jnp.inf, masked.dtype)
+
+    def combine(a: tuple[Array, ...], b: tuple[Array, ...]) -> tuple[Array, ...]:
+        out = []
+        for j in range(width):
+            best = b[j]  # i = 0: max(-inf, b_j)
+            for i in range(1, j + 2):
+                left = a[i - 1]
+                right = b[j - i] if j - i >= 0 else None
+                term = left if right is None else jnp.maximum(left, right)
+                best = jnp.minimum(best, term)
+            out.append(best)
+        return tuple(out)
+
+    operands = (masked,) + tuple(jnp.full_like(masked, jnp.inf) for _ in range(width - 1))
+    out = jax.lax.reduce(operands, (inf,) * width, combine, (masked.ndim - 1,))
+    return jnp.stack(out, axis=-1)
+
+
+def sum_where_reduce(weights: Array, masks: tuple[Array, ...]) -> Array:
+    """``stack([sum(where(m, weights, 0), -1) for m in masks], -1)`` as one variadic reduce."""
+    zero = jnp.zeros((), weights.dtype)
+    terms = tuple(jnp.where(m, weights, zero) for m in masks)
+    out = jax.lax.reduce(
+        terms, (zero,) * len(terms), lambda a, b: tuple(x + y for x, y in zip(a, b, strict=True)),
+        (weights.ndim - 1,),
+    )
+    return jnp.stack(out, axis=-1)
+
+
 def closed_form_step_values_opt(
-    delta: Array, eligible: Array, poi_values: Array, coupling: int
+    delta: Array, eligible: Array, poi_values: Array, coupling: int, variadic: bool = False
 ) -> tuple[Array, Array, Array]:
-    """``objective.closed_form_step_values`` with the order statistics taken sort-free."""
+    """``objective.closed_form_step_values`` with the order statistics taken sort-free.
+
+    ``variadic``: one variadic reduce per POI row (:func:`smallest_sorted_reduce`) instead of
+    level-by-level ``min`` / count passes.
+    """
     n_rovers = delta.shape[-1]
     masked = jnp.where(eligible, delta, jnp.inf)
     alone = jnp.where(eligible, poi_values[:, None] / jnp.where(eligible, delta, 1.0), 0.0)
     if coupling == 1:
-        if n_rovers >= 2:
+        if n_rovers >= 2 and variadic:
+            two = smallest_sorted_reduce(masked, 2)
+            s1, s2 = two[:, 0], two[:, 1]
+        elif n_rovers >= 2:
             s1, s2 = two_smallest(masked)
         else:
             s1, s2 = masked[:, 0], jnp.full(masked.shape[:1], jnp.inf)
@@ -100,7 +144,7 @@ def closed_form_step_values_opt(
         return full, removed, alone
     k = coupling
     width = min(k + 1, n_rovers)
-    smallest = smallest_sorted(masked, width)
+    smallest = (smallest_sorted_reduce if variadic else smallest_sorted)(masked, width)
     if width < k + 1:
         pad = jnp.full(smallest.shape[:1] + (k + 1 - width,), jnp.inf)
         smallest = jnp.concatenate([smallest, pad], axis=-1)
@@ -140,13 +184,15 @@ class ObserveGated(RoverEnv):
 class ValuesSortFree(ObserveGated):
     """Changes 1 + 2: sort-free order statistics in ``_step_values``."""
 
+    variadic = False
+
     def _step_values(self, state: RoverState, params: RoverParams) -> tuple[Array, Array]:
         if self.reward not in ("global", "local", "difference"):
             return super()._step_values(state, params)
         d2, delta = self._poi_geometry(state, params)
         eligible = (d2 <= jnp.square(params.observation_radius)) & state.alive[None, :]
         full, removed, alone = closed_form_step_values_opt(
-            delta, eligible, state.poi_values, self.coupling
+            delta, eligible, state.poi_values, self.coupling, self.variadic
         )
         if self.reward == "global":
             return full, full[None, :]
@@ -159,11 +205,22 @@ class SenseWhere(ValuesSortFree):
     """Changes 1 + 2 + 3: split-coordinate sensing with where-sums per sector."""
 
     def sense(self, state: RoverState, params: RoverParams) -> Array:
-        return sense_opt(self, state, params)
+        return sense_opt(self, state, params, self.variadic)
 
 
-def sense_opt(env: RoverEnv, state: RoverState, params: RoverParams) -> Array:
-    """``RoverEnv.sense`` with x / y split and sector sums by ``where`` (no einsum)."""
+class Variadic(SenseWhere):
+    """Changes 1–3 + 5: the sector sums and the order statistics as variadic reductions."""
+
+    variadic = True
+
+
+def sense_opt(
+    env: RoverEnv, state: RoverState, params: RoverParams, variadic: bool = False
+) -> Array:
+    """``RoverEnv.sense`` with x / y split and sector sums by ``where`` (no einsum).
+
+    ``variadic``: the four sector sums of each reading in one variadic reduce.
+    """
     px, py = state.positions[:, 0], state.positions[:, 1]
     cos, sin = jnp.cos(state.headings)[:, None], jnp.sin(state.headings)[:, None]
 
@@ -195,6 +252,8 @@ def sense_opt(env: RoverEnv, state: RoverState, params: RoverParams) -> Array:
             (xb < 0) & (yb <= 0),
             (xb >= 0) & (yb < 0),
         )
+        if variadic:
+            return sum_where_reduce(w, masks)
         return jnp.stack([jnp.sum(jnp.where(m, w, 0.0), axis=-1) for m in masks], axis=-1)
 
     return jnp.concatenate([per_sector(rover_w, rx, ry), per_sector(poi_w, qx, qy)], axis=-1)
@@ -333,11 +392,12 @@ def check_equal(overrides: dict, batch: int = 64, steps: int = 90) -> None:
     """Original vs proposed env (and lazy-reset step): same obs, rewards and credit."""
     env0, params = build(RoverEnv, overrides)
     env1, _ = build(SenseWhere, overrides)
+    env2, _ = build(Variadic, overrides)
     key = jax.random.PRNGKey(3)
     init = jax.jit(jax.vmap(env0.reset, in_axes=(0, None)))
     state, ts = init(jax.random.split(key, batch), params)
     outs = []
-    for env, step_fn in ((env0, None), (env1, None), (env1, lazy_reset_step(env1))):
+    for env, step_fn in ((env0, None), (env1, None), (env1, lazy_reset_step(env1)), (env2, None)):
         run = full_rollout(env, batch, steps, step_fn)
         (s, t), _ = run(state, ts, key, params)
         outs.append((s, t))
@@ -358,6 +418,8 @@ def check_equal(overrides: dict, batch: int = 64, steps: int = 90) -> None:
     for width in (2, 3, 4):
         want = -jax.lax.top_k(-jnp.asarray(x), width)[0]
         got = smallest_sorted(jnp.asarray(x), width)
+        assert np.array_equal(np.asarray(want), np.asarray(got)), width
+        got = smallest_sorted_reduce(jnp.asarray(x), width)
         assert np.array_equal(np.asarray(want), np.asarray(got)), width
     s1, s2 = two_smallest(jnp.asarray(x))
     want = -jax.lax.top_k(-jnp.asarray(x), 2)[0]
@@ -394,6 +456,7 @@ def main(argv: list[str] | None = None) -> int:
     ov = goal_overrides("difference")
     env0, params = build(RoverEnv, ov)
     env1, _ = build(SenseWhere, ov)
+    env2, _ = build(Variadic, ov)
     keys = jax.random.split(jax.random.PRNGKey(0), B)
     state, ts = jax.jit(jax.vmap(env0.reset, in_axes=(0, None)))(keys, params)
     actions = jax.random.uniform(jax.random.PRNGKey(1), (B, env0.num_agents, 2), minval=-1, maxval=1)
@@ -409,66 +472,58 @@ def main(argv: list[str] | None = None) -> int:
         def keys_of(k: Array) -> Array:
             return jax.random.split(k, B)
 
-        pairs = {
-            "sense": (
-                lambda s, k, p: V(lambda x: env0.sense(x, p))(s),
-                lambda s, k, p: V(lambda x: sense_opt(env1, x, p))(s),
-                "einsum over one-hot → split xy + where-sums (3)",
-            ),
-            "observe (sense + noise draws)": (
-                lambda s, k, p: V(lambda kk, x: env0._observe(kk, x, p))(keys_of(k), s),
-                lambda s, k, p: V(lambda kk, x: env_g._observe(kk, x, p))(keys_of(k), s),
-                "draws behind lax.cond (1)",
-            ),
-            "step values D (C=11, M=20)": (
-                lambda s, k, p: V(lambda x: env0._step_values(x, p))(s),
-                lambda s, k, p: V(lambda x: env1._step_values(x, p))(s),
-                "top_k (sort) → min + tie count (2)",
-            ),
-            "move": (
-                lambda s, k, p: V(lambda x, a: env0.move(x.positions, x.headings, a, x.alive, p))(
-                    s, jax.random.uniform(k, (B, env0.num_agents, 2), minval=-1, maxval=1)),
-                None,
-                "",
-            ),
-            "reset_env": (
-                lambda s, k, p: V(lambda kk: env0.reset_env(kk, p))(keys_of(k)),
-                lambda s, k, p: V(lambda kk: env1.reset_env(kk, p))(keys_of(k)),
-                "(1 + 3)",
-            ),
-            "sample_actions (+ split(k, B))": (
-                lambda s, k, p: V(lambda kk: sample_actions(env0, kk, ts, p))(keys_of(k)),
-                None,
-                "",
-            ),
-            "split(k, B) alone": (lambda s, k, p: jax.random.key_data(keys_of(k)), None, ""),
-            "step_env (no auto-reset)": (
-                lambda s, k, p: V(env0.step_env, in_axes=(0, 0, 0, None))(keys_of(k), s, actions, p),
-                lambda s, k, p: V(env1.step_env, in_axes=(0, 0, 0, None))(keys_of(k), s, actions, p),
-                "(1 + 2 + 3)",
-            ),
-            "env.step (auto-reset)": (
-                lambda s, k, p: V(env0.step, in_axes=(0, 0, 0, None))(keys_of(k), s, actions, p),
-                lambda s, k, p: V(env1.step, in_axes=(0, 0, 0, None))(keys_of(k), s, actions, p),
-                "(1 + 2 + 3)",
-            ),
+        sv = lambda e: lambda s, k, p: V(lambda x: e._step_values(x, p))(s)  # noqa: E731
+        se = lambda e: lambda s, k, p: V(e.step_env, in_axes=(0, 0, 0, None))(  # noqa: E731
+            keys_of(k), s, actions, p)
+        st_ = lambda e: lambda s, k, p: V(e.step, in_axes=(0, 0, 0, None))(  # noqa: E731
+            keys_of(k), s, actions, p)
+        rs = lambda e: lambda s, k, p: V(lambda kk: e.reset_env(kk, p))(keys_of(k))  # noqa: E731
+        # component: [(label, fn)], the first is the original
+        groups: dict[str, list[tuple[str, Callable]]] = {
+            "sense": [
+                ("orig: einsum over one-hot sectors", lambda s, k, p: V(lambda x: env0.sense(x, p))(s)),
+                ("(3) split xy + 4 where-sums", lambda s, k, p: V(lambda x: sense_opt(env1, x, p))(s)),
+                ("(5) … as one variadic reduce",
+                 lambda s, k, p: V(lambda x: sense_opt(env1, x, p, True))(s)),
+            ],
+            "observe = sense + noise draws": [
+                ("orig", lambda s, k, p: V(lambda kk, x: env0._observe(kk, x, p))(keys_of(k), s)),
+                ("(1) draws behind lax.cond",
+                 lambda s, k, p: V(lambda kk, x: env_g._observe(kk, x, p))(keys_of(k), s)),
+            ],
+            "step values D (C=11, M=20)": [
+                ("orig: lax.top_k (a stable sort)", sv(env0)),
+                ("(2) min + tie count", sv(env1)),
+                ("(5) one variadic (s1, s2) reduce", sv(env2)),
+            ],
+            "move (+ drawing the actions)": [
+                ("orig", lambda s, k, p: V(lambda x, a: env0.move(x.positions, x.headings, a, x.alive, p))(
+                    s, jax.random.uniform(k, (B, env0.num_agents, 2), minval=-1, maxval=1))),
+            ],
+            "reset_env": [("orig", rs(env0)), ("(1)+(3)", rs(env1)), ("(1)+(3)+(5)", rs(env2))],
+            "sample_actions (+ split(k, B))": [
+                ("core", lambda s, k, p: V(lambda kk: sample_actions(env0, kk, ts, p))(keys_of(k))),
+            ],
+            "split(k, B) alone": [("", lambda s, k, p: jax.random.key_data(keys_of(k)))],
+            "step_env (no auto-reset)": [("orig", se(env0)), ("(1)+(2)+(3)", se(env1)),
+                                         ("(1)+(2)+(3)+(5)", se(env2))],
+            "env.step (auto-reset)": [("orig", st_(env0)), ("(1)+(2)+(3)", st_(env1)),
+                                      ("(1)+(2)+(3)+(5)", st_(env2))],
         }
         cases: dict[str, tuple[Callable, tuple]] = {}
-        for name, (orig, new, _) in pairs.items():
-            cases[name + " | orig"] = comp(orig)
-            if new is not None:
-                cases[name + " | new"] = comp(new)
+        for name, variants in groups.items():
+            for label, fn in variants:
+                cases[f"{name} | {label}"] = comp(fn)
         times = interleaved(cases, rounds)
         print(f"\ncomponents, 10 rovers / 20 POIs, D (batch {B}, {T} steps/call, {rounds} rounds; "
-              "ms per step, min [median])")
-        for name, (_, new, label) in pairs.items():
-            t0 = times[name + " | orig"]
-            line = f"  {name:32s} {min(t0) / T * 1e3:8.2f} [{statistics.median(t0) / T * 1e3:7.2f}]"
-            if new is not None:
-                t1 = times[name + " | new"]
-                line += (f"  →{min(t1) / T * 1e3:8.2f} [{statistics.median(t1) / T * 1e3:7.2f}]"
-                         f"  {min(t0) / min(t1):5.2f}×  {label}")
-            print(line)
+              "ms per step: min [median]; × = speed-up over the first line of the group)")
+        for name, variants in groups.items():
+            print(f"  {name}")
+            base = min(times[f"{name} | {variants[0][0]}"])
+            for label, _ in variants:
+                t = times[f"{name} | {label}"]
+                print(f"      {label:40s} {min(t) / T * 1e3:8.2f} [{statistics.median(t) / T * 1e3:7.2f}]"
+                      f"  {base / min(t):5.2f}×")
 
     if "full" not in skip:
         variants: dict[str, tuple[Callable, tuple]] = {}
@@ -479,7 +534,8 @@ def main(argv: list[str] | None = None) -> int:
                 ("1 gated noise", ObserveGated, False),
                 ("1+2 + sort-free", ValuesSortFree, False),
                 ("1+2+3 + where-sum sense", SenseWhere, False),
-                ("1+2+3+4 + lazy batched reset", SenseWhere, True),
+                ("1+2+3+5 + variadic reductions", Variadic, False),
+                ("1+2+3+5+4 + lazy batched reset", Variadic, True),
             ):
                 env, params = build(cls, ov)
                 run = full_rollout(env, B, T, lazy_reset_step(env) if lazy else None)
@@ -495,7 +551,7 @@ def main(argv: list[str] | None = None) -> int:
         for batch in (1024, B):
             k = jax.random.split(jax.random.PRNGKey(0), batch)
             for label, cls, lazy in (("orig", RoverEnv, False), ("1+2+3", SenseWhere, False),
-                                     ("1+2+3+4", SenseWhere, True)):
+                                     ("1+2+3+5", Variadic, False), ("1+2+3+5+4", Variadic, True)):
                 env, params = build(cls, ov)
                 st, t0 = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))(k, params)
                 run = full_rollout(env, batch, T, lazy_reset_step(env) if lazy else None)

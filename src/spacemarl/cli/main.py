@@ -65,8 +65,19 @@ def _cmd_train(args: argparse.Namespace) -> int:
         chunk=options.chunk,
         seed=options.seed,
     )
-    run_dir = Path(options.out) / time.strftime("%Y%m%d-%H%M%S")
-    result = train(spec, progress=not args.no_progress)
+    if args.resume:
+        run_dir = Path(args.resume)
+        if not (run_dir / "checkpoints").is_dir():
+            raise FileNotFoundError(f"--resume {run_dir}: no checkpoints/ folder there")
+    else:
+        run_dir = Path(options.out) / time.strftime("%Y%m%d-%H%M%S")
+    result = train(
+        spec,
+        progress=not args.no_progress,
+        checkpoint_dir=run_dir / "checkpoints",
+        checkpoint_every=args.checkpoint_every,
+        resume=bool(args.resume),
+    )
     save_policies(run_dir, options.reward, result)
     finals = evaluate_teams(result.algo, result.params, result.champion_teams())
     curve = np.asarray(result.metrics.champion_objective)
@@ -228,6 +239,18 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="NAME=VALUE",
         help="an environment setting (constructor argument or parameter field), repeatable, "
         "e.g. --set communication_radius=10 --set max_steps=30",
+    )
+    p_train.add_argument(
+        "--checkpoint-every",
+        type=int,
+        default=1,
+        help="write the whole training state every N chunks (default: 1)",
+    )
+    p_train.add_argument(
+        "--resume",
+        default=None,
+        metavar="RUN_DIR",
+        help="continue the run in RUN_DIR from its checkpoint (same options as the first call)",
     )
     p_train.add_argument("--no-progress", action="store_true", help="no progress bar")
     p_train.set_defaults(func=_cmd_train)

@@ -16,6 +16,7 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 import numpy as np
+from flax import serialization
 
 import spacemarl.envs  # noqa: F401  (registers the environments)
 from spacemarl.algos.ccea import CCEA, CCEAConfig, CCEAMetrics, CCEAState
@@ -84,8 +85,34 @@ def build(spec: TrainSpec) -> tuple[MultiAgentEnv[Any, Any], Any, CCEA]:
     return env, params, CCEA(env, spec.config)
 
 
-def train(spec: TrainSpec, *, progress: bool = True, description: str | None = None) -> TrainResult:
-    """Train CCEA on ``spec``'s environment, all seeds vmapped in one jitted computation."""
+CHECKPOINT = "checkpoint.msgpack"
+
+
+def train(
+    spec: TrainSpec,
+    *,
+    progress: bool = True,
+    description: str | None = None,
+    checkpoint_dir: str | Path | None = None,
+    checkpoint_every: int = 1,
+    resume: bool = False,
+    max_chunks: int | None = None,
+) -> TrainResult:
+    """Train CCEA on ``spec``'s environment, all seeds vmapped in one jitted computation.
+
+    Args:
+        spec: the cell to train.
+        progress: draw a progress bar.
+        description: its label.
+        checkpoint_dir: where to keep ``checkpoint.msgpack`` — the whole training state
+            (populations, keys, counters, environment parameters) and the metrics so far, in
+            one atomically written file.
+        checkpoint_every: write the checkpoint every this many chunks (and after the last).
+        resume: continue from the checkpoint in ``checkpoint_dir`` if there is one; the result
+            is bit-identical to an uninterrupted run (same chunks, same keys).
+        max_chunks: run at most this many chunks in this call (the rest on a later resume).
+    """
+    check_int("train", "checkpoint_every", checkpoint_every, 1)
     env, params, algo = build(spec)
     keys = jax.random.split(jax.random.PRNGKey(spec.seed), spec.seeds)
     state = jax.vmap(algo.init, in_axes=(0, None))(keys, params)
@@ -96,17 +123,62 @@ def train(spec: TrainSpec, *, progress: bool = True, description: str | None = N
             compiled[n] = jax.jit(jax.vmap(lambda x: algo._run(x, n)))
         return compiled[n](s)
 
+    ckpt = Path(checkpoint_dir) / CHECKPOINT if checkpoint_dir is not None else None
+    done = 0
+    history: list[Any] = []
+    if resume:
+        if ckpt is None:
+            raise ValueError("train: resume=True needs a checkpoint_dir")
+        if ckpt.exists():
+            state, history, done = _load_checkpoint(ckpt, spec, state, run)
+    chunks_seen = [0]
+
+    def on_chunk(finished: int, s: CCEAState, metrics: Any) -> None:
+        history.append(metrics)
+        chunks_seen[0] += 1
+        last = finished >= spec.generations
+        if ckpt is not None and (last or chunks_seen[0] % checkpoint_every == 0):
+            merged = _concat(history)
+            save_pytree(ckpt, {"state": s, "metrics": merged, "done": np.int64(finished)})
+            write_text_atomic(ckpt.with_suffix(".json"), json.dumps(spec.to_json(), indent=2))
+
     label = description or f"{spec.env_id} {spec.overrides.get('reward', '')}".strip()
-    state, metrics = run_chunked(
+    state, _ = run_chunked(
         run,
         state,
         spec.generations,
         spec.chunk,
         description=label,
         progress=progress,
+        on_chunk=on_chunk,
         update_axis=1,
+        start=done,
+        max_chunks=max_chunks,
     )
-    return TrainResult(spec, env, params, algo, state, metrics)
+    return TrainResult(spec, env, params, algo, state, _concat(history))
+
+
+def _concat(history: list[Any]) -> Any:
+    return jax.tree_util.tree_map(lambda *xs: np.concatenate(xs, axis=1), *history)
+
+
+def _load_checkpoint(
+    path: Path, spec: TrainSpec, state: CCEAState, run: Any
+) -> tuple[CCEAState, list[Any], int]:
+    saved_spec = json.loads(path.with_suffix(".json").read_text())
+    if saved_spec != json.loads(json.dumps(spec.to_json())):
+        raise ValueError(f"{path}: the checkpoint belongs to another training spec: {saved_spec}")
+    raw = serialization.msgpack_restore(path.read_bytes())
+    done = int(raw["done"])
+    metrics_shape = jax.eval_shape(lambda s: run_shape(run, s, done), state)
+    template = {"state": state, "metrics": metrics_shape, "done": np.int64(0)}
+    restored = serialization.from_state_dict(template, raw)
+    return restored["state"], [jax.tree_util.tree_map(np.asarray, restored["metrics"])], done
+
+
+def run_shape(run: Any, state: CCEAState, n: int) -> Any:
+    """The metrics that ``run(state, n)`` returns (traced only, for shapes)."""
+    return run(state, n)[1]
 
 
 def evaluate_teams(algo: CCEA, params: Any, teams: Array) -> np.ndarray:

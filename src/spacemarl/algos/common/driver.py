@@ -33,6 +33,8 @@ def run_chunked(
     progress: bool = True,
     on_chunk: Callback | None = None,
     update_axis: int = 0,
+    start: int = 0,
+    max_chunks: int | None = None,
 ) -> tuple[Any, Any]:
     """Call ``run(state, n)`` until ``total`` updates are done, ``chunk`` at a time.
 
@@ -46,16 +48,21 @@ def run_chunked(
         on_chunk: ``on_chunk(done, state, metrics_of_chunk)`` after each chunk (logging,
             checkpoints, evaluation).
         update_axis: the axis along which ``run`` stacks updates (1 when vmapped over seeds).
+        start: updates already done (a resumed run); the loop runs ``total − start`` more.
+        max_chunks: stop after this many chunks in this call (``None``: run to ``total``).
 
     Returns:
         The final state and the metrics of all updates concatenated along ``update_axis``.
     """
     if total < 0 or chunk < 1:
         raise ValueError(f"run_chunked: total = {total} must be ≥ 0 and chunk = {chunk} ≥ 1")
+    if not 0 <= start <= total:
+        raise ValueError(f"run_chunked: start = {start} must lie in [0, total = {total}]")
     collected: list[Any] = []
-    done = 0
-    with tqdm(total=total, desc=description, disable=not progress, unit="upd", leave=True) as bar:
-        while done < total:
+    done = start
+    bar_args = {"total": total, "initial": start, "desc": description, "unit": "upd"}
+    with tqdm(**bar_args, disable=not progress, leave=True) as bar:
+        while done < total and (max_chunks is None or len(collected) < max_chunks):
             n = min(chunk, total - done)
             state, metrics = run(state, n)
             metrics = jax.device_get(metrics)
