@@ -108,10 +108,24 @@ def run_vmas(batch: int, steps: int, repeats: int, timeout: float | None) -> dic
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "vmas.json"
         cmd = [
-            str(ANCHOR_PY), str(ANCHOR_SCRIPT), "--scenario", "discovery",
-            "--n-agents", "5", "--n-targets", "7", "--agents-per-target", "2",
-            "--batch", str(batch), "--steps", str(steps), "--repeats", str(repeats),
-            "--json", str(out),
+            str(ANCHOR_PY),
+            str(ANCHOR_SCRIPT),
+            "--scenario",
+            "discovery",
+            "--n-agents",
+            "5",
+            "--n-targets",
+            "7",
+            "--agents-per-target",
+            "2",
+            "--batch",
+            str(batch),
+            "--steps",
+            str(steps),
+            "--repeats",
+            str(repeats),
+            "--json",
+            str(out),
         ]
         try:
             proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, check=False)
@@ -174,8 +188,10 @@ def goal_table(rows: list[dict[str, Any]]) -> str:
     for row in rows:
         res = row["result"]
         if "error" in res:
-            lines.append(f"| {row['reward']} | {row['batch']} | {row['steps']} | "
-                         f"failed: {res['error'][:60]} | | |")
+            lines.append(
+                f"| {row['reward']} | {row['batch']} | {row['steps']} | "
+                f"failed: {res['error'][:60]} | | |"
+            )
             continue
         lines.append(
             f"| {row['reward']} | {row['batch']} | {row['steps']} | "
@@ -225,8 +241,11 @@ def main(argv: list[str] | None = None) -> int:
             ours = run_ours(matched_overrides(), batch, args.steps, args.repeats, timeout)
             row = {"batch": batch, "spacemarl": ours, "vmas": vmas}
             report["anchor"].append(row)
-            print(f"  batch {batch}: spacemarl {format_rate(_rate(ours))}, "
-                  f"VMAS {format_rate(_rate(vmas))} env-steps/s", flush=True)
+            print(
+                f"  batch {batch}: spacemarl {format_rate(_rate(ours))}, "
+                f"VMAS {format_rate(_rate(vmas))} env-steps/s",
+                flush=True,
+            )
 
     if not args.no_goal:
         for batch in (int(b) for b in args.goal_batches.split(",")):
@@ -236,15 +255,19 @@ def main(argv: list[str] | None = None) -> int:
                 report["goal"].append(
                     {"reward": reward, "batch": batch, "steps": steps, "result": res}
                 )
-                print(f"  goal {reward} batch {batch}: {format_rate(_rate(res))} env-steps/s",
-                      flush=True)
+                print(
+                    f"  goal {reward} batch {batch}: {format_rate(_rate(res))} env-steps/s",
+                    flush=True,
+                )
 
     report["machine_after"] = {"load_average": [round(x, 2) for x in os.getloadavg()]}
     print()
     print(f"machine: {format_machine(machine)}")
     if report["anchor"]:
-        print("\nrover (5 rovers, 7 POIs, coupling 2, G) vs VMAS discovery (5 agents, 7 targets, "
-              f"2 per target), {args.steps} steps, median of {args.repeats}:\n")
+        print(
+            "\nrover (5 rovers, 7 POIs, coupling 2, G) vs VMAS discovery (5 agents, 7 targets, "
+            f"2 per target), {args.steps} steps, median of {args.repeats}:\n"
+        )
         print(comparison_table(report["anchor"]))
     if report["goal"]:
         print("\nrover 10 rovers / 20 POIs (goal: 1e6 env-steps/s at batch 8192):\n")

@@ -1,26 +1,36 @@
 """Scratch: where the rover step's time goes, and proposed speed-ups timed beside the original.
 
-Standalone copies of the hot functions of ``src/spacemarl/envs/rover/env.py`` and
-``objective.py`` (which this file does not modify), each timed side by side with the original
-in one run, as jitted ``lax.scan`` loops over a vmapped batch, interleaved round by round (the
-machine is shared: the minimum over rounds is the figure of merit, the median is also shown).
+Standalone copies of the hot functions of ``src/spacemarl/envs/rover/{env,objective,generator}.py``
+and ``src/spacemarl/core/{env,check}.py`` (which this file does not modify), each checked for
+equal outputs against the original and timed side by side with it in one run: jitted
+``lax.scan`` loops over a vmapped batch, interleaved round by round. The machine is shared, so
+each case reports the minimum over rounds of wall-clock time and of this process's CPU time
+(XLA:CPU runs most of these loops on one thread; some fusions it splits over both cores, whose
+CPU time then adds up).
 
-    .venv/bin/python benchmarks/scratch_rover_opt.py            # components + full step
-    .venv/bin/python benchmarks/scratch_rover_opt.py --quick    # fewer rounds
+    .venv/bin/python benchmarks/scratch_rover_opt.py                # checks, components, full step
+    .venv/bin/python benchmarks/scratch_rover_opt.py --skip components --rounds 3
 
-Proposed changes (each checked for equal outputs against the original below):
+Proposed changes, cumulative (env = ``envs/rover``, core = ``core``):
 
-1. ``_observe``: draw the dropout/noise random numbers only when ``sensor_dropout > 0`` or
-   ``observation_noise > 0`` (``lax.cond`` on a predicate of the params; under a vmap over the
-   batch with shared params the predicate is unbatched and the cond stays a real branch; with
-   zero noise the output is bit-identical because ``uniform >= 0`` always keeps the reading).
-2. ``closed_form_step_values``: the k + 1 smallest per POI by ``min`` reductions with tie counts
-   instead of ``lax.top_k`` (which XLA:CPU lowers to a full stable sort of every row).
-3. ``sense``: x / y as separate ``(N, K)`` arrays, sector sums as ``where``-sums over sign-test
-   masks instead of a one-hot tensor contracted by ``einsum`` (XLA:CPU emits four batched dots
-   of 1×10 by 10×4 — 81,920 tiny matmuls per call at batch 8192).
-4. (core, not env) a batched step that computes the vmapped reset only when some environment
-   of the batch is done: ``lax.cond(any(done), reset-and-merge, identity)`` outside the vmap.
+1. env ``_observe``: draw the dropout / noise random numbers only when ``sensor_dropout > 0`` or
+   ``observation_noise > 0`` (``lax.cond`` on the params; with the params shared by a vmapped
+   batch the predicate is unbatched, so the cond stays a branch). With both zero the original
+   output is reproduced bit for bit (``uniform >= 0`` keeps every reading, ``+ 0 * noise``).
+2. env ``_poi_geometry`` / ``sense`` / ``_rover_d2``: squared distances as ``dx*dx + dy*dy``,
+   not ``jnp.sum(diff * diff, axis=-1)``: XLA:CPU hands that size-2 reduction to its YNN
+   reduce, which at ``(8192, 20, 10, 2)`` costs ~13 ms per call.
+3. env / objective ``closed_form_step_values``: the k + 1 smallest distances per POI by one
+   variadic ``lax.reduce`` (merge of sorted tuples) instead of ``lax.top_k``, which XLA:CPU
+   lowers to a full stable sort of every ``(POI, ·)`` row.
+4. env ``sense``: x / y as separate ``(N, K)`` arrays and the four sector sums of each reading
+   as one variadic reduce of ``where``-masked weights, instead of a one-hot ``(N, K, 4)`` tensor
+   contracted by ``einsum`` (XLA:CPU: four batched dots, 81,920 1×10·10×4 matmuls each).
+5. env ``sample_start``: the dead-at-start and failure draws (a uniform and a ``randint``) only
+   when their probabilities are > 0 (``lax.cond``; same keys, same values otherwise).
+6. core ``MultiAgentEnv.step`` used batched: compute the vmapped reset only when some
+   environment of the batch is done — ``lax.cond(any(done), reset-and-merge, identity)``
+   outside the vmap (a ``step_batch`` helper); bit-identical to ``vmap(env.step)``.
 """
 
 from __future__ import annotations
@@ -39,101 +49,52 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
-import spacemarl  # noqa: E402
-from spacemarl.core.check import sample_actions  # noqa: E402
-from spacemarl.envs.rover.env import RoverEnv, RoverParams, RoverState  # noqa: E402
-from spacemarl.envs.rover.objective import metric_distance  # noqa: E402
+import spacemarl
+from spacemarl.core.check import sample_actions
+from spacemarl.core.types import TimeStep
+from spacemarl.envs.rover.env import RoverEnv, RoverMetrics, RoverParams, RoverState
+from spacemarl.envs.rover.objective import metric_distance
 
 Array = jax.Array
-# Wall-clock by default; ``--cpu-time`` switches to this process's CPU time, which other
-# processes on the shared machine disturb far less (XLA:CPU runs these loops on one thread).
-CLOCK: Callable[[], float] = time.perf_counter
 
 
-# -- proposed replacements -------------------------------------------------------------------
-def smallest_sorted(masked: Array, width: int) -> Array:
-    """The ``width`` smallest of each row of ``masked (M, N)``, ascending, with multiplicity.
-
-    Sort-free: level by level, the next distinct value is a ``min`` over the entries above the
-    previous level and its multiplicity a count; slot j takes the last level whose count-before
-    is ≤ j. Equal to ``-lax.top_k(-masked, width)[0]`` (also for ties and ``inf`` entries).
-    """
-    prev = jnp.full(masked.shape[:-1], -jnp.inf, masked.dtype)
-    before = jnp.zeros(masked.shape[:-1], jnp.int32)
-    slots = [jnp.full(masked.shape[:-1], jnp.inf, masked.dtype) for _ in range(width)]
-    for _ in range(width):
-        level = jnp.min(jnp.where(masked > prev[..., None], masked, jnp.inf), axis=-1)
-        count = jnp.sum(masked == level[..., None], axis=-1, dtype=jnp.int32)
-        for j in range(width):
-            slots[j] = jnp.where(before <= j, level, slots[j])
-        before = before + count
-        prev = level
-    return jnp.stack(slots, axis=-1)
-
-
-def two_smallest(masked: Array) -> tuple[Array, Array]:
-    """Smallest and second smallest of each row (the second equals the first on a tie)."""
-    s1 = jnp.min(masked, axis=-1)
-    is_min = masked == s1[..., None]
-    rest = jnp.min(jnp.where(is_min, jnp.inf, masked), axis=-1)
-    s2 = jnp.where(jnp.sum(is_min, axis=-1) >= 2, s1, rest)
-    return s1, s2
-
-
+# -- (3) order statistics without a sort -----------------------------------------------------
 def smallest_sorted_reduce(masked: Array, width: int) -> Array:
-    """As :func:`smallest_sorted`, in ONE variadic ``lax.reduce`` over the last axis.
+    """The ``width`` smallest entries of each row of ``masked (…, N)``, ascending, with ties.
 
-    The reduction carries the ``width`` smallest so far as a sorted tuple; two tuples merge by
-    the order-statistic identity ``c_j = min_i max(a_{i-1}, b_{j-i})`` (``a_{-1} = -inf``), an
-    associative and commutative combine, so XLA may reduce in any order.
+    One variadic ``lax.reduce`` over the last axis whose carry is the ``width`` smallest so far
+    as a sorted tuple; two sorted tuples merge by ``c_j = min_i max(a_{i-1}, b_{j-i})`` (with
+    ``a_{-1} = -inf``), an associative and commutative combine. Equal to
+    ``-lax.top_k(-masked, width)[0]``, ties and ``inf`` entries included.
     """
     inf = jnp.asarray(jnp.inf, masked.dtype)
 
     def combine(a: tuple[Array, ...], b: tuple[Array, ...]) -> tuple[Array, ...]:
         out = []
         for j in range(width):
-            best = b[j]  # i = 0: max(-inf, b_j)
+            best = b[j]  # i = 0: max(a_{-1} = -inf, b_j)
             for i in range(1, j + 2):
-                left = a[i - 1]
-                right = b[j - i] if j - i >= 0 else None
-                term = left if right is None else jnp.maximum(left, right)
+                term = a[i - 1] if j - i < 0 else jnp.maximum(a[i - 1], b[j - i])
                 best = jnp.minimum(best, term)
             out.append(best)
         return tuple(out)
 
-    operands = (masked,) + tuple(jnp.full_like(masked, jnp.inf) for _ in range(width - 1))
+    operands = (masked, *(jnp.full_like(masked, jnp.inf) for _ in range(width - 1)))
     out = jax.lax.reduce(operands, (inf,) * width, combine, (masked.ndim - 1,))
     return jnp.stack(out, axis=-1)
 
 
-def sum_where_reduce(weights: Array, masks: tuple[Array, ...]) -> Array:
-    """``stack([sum(where(m, weights, 0), -1) for m in masks], -1)`` as one variadic reduce."""
-    zero = jnp.zeros((), weights.dtype)
-    terms = tuple(jnp.where(m, weights, zero) for m in masks)
-    out = jax.lax.reduce(
-        terms, (zero,) * len(terms), lambda a, b: tuple(x + y for x, y in zip(a, b, strict=True)),
-        (weights.ndim - 1,),
-    )
-    return jnp.stack(out, axis=-1)
-
-
 def closed_form_step_values_opt(
-    delta: Array, eligible: Array, poi_values: Array, coupling: int, variadic: bool = False
+    delta: Array, eligible: Array, poi_values: Array, coupling: int
 ) -> tuple[Array, Array, Array]:
-    """``objective.closed_form_step_values`` with the order statistics taken sort-free.
-
-    ``variadic``: one variadic reduce per POI row (:func:`smallest_sorted_reduce`) instead of
-    level-by-level ``min`` / count passes.
-    """
+    """``objective.closed_form_step_values`` with the order statistics by one variadic reduce."""
     n_rovers = delta.shape[-1]
     masked = jnp.where(eligible, delta, jnp.inf)
     alone = jnp.where(eligible, poi_values[:, None] / jnp.where(eligible, delta, 1.0), 0.0)
     if coupling == 1:
-        if n_rovers >= 2 and variadic:
+        if n_rovers >= 2:
             two = smallest_sorted_reduce(masked, 2)
             s1, s2 = two[:, 0], two[:, 1]
-        elif n_rovers >= 2:
-            s1, s2 = two_smallest(masked)
         else:
             s1, s2 = masked[:, 0], jnp.full(masked.shape[:1], jnp.inf)
         full = jnp.where(jnp.isfinite(s1), poi_values / jnp.where(jnp.isfinite(s1), s1, 1.0), 0.0)
@@ -144,9 +105,9 @@ def closed_form_step_values_opt(
         return full, removed, alone
     k = coupling
     width = min(k + 1, n_rovers)
-    smallest = (smallest_sorted_reduce if variadic else smallest_sorted)(masked, width)
+    smallest = smallest_sorted_reduce(masked, width)
     if width < k + 1:
-        pad = jnp.full(smallest.shape[:1] + (k + 1 - width,), jnp.inf)
+        pad = jnp.full((*smallest.shape[:1], k + 1 - width), jnp.inf)
         smallest = jnp.concatenate([smallest, pad], axis=-1)
     kth = smallest[:, k - 1]
     sum_k = jnp.sum(jnp.where(jnp.isfinite(smallest[:, :k]), smallest[:, :k], 0.0), axis=-1)
@@ -164,63 +125,27 @@ def closed_form_step_values_opt(
     return full, removed, alone
 
 
-class ObserveGated(RoverEnv):
-    """Change 1 only: the noise/dropout draws behind ``lax.cond``."""
-
-    def _observe(self, key: Array, state: RoverState, params: RoverParams) -> Array:
-        reading = self.sense(state, params)
-
-        def corrupt(reading: Array) -> Array:
-            key_drop, key_noise = jax.random.split(key)
-            keep = jax.random.uniform(key_drop, reading.shape) >= params.sensor_dropout
-            noise = params.observation_noise * jax.random.normal(key_noise, reading.shape)
-            return jnp.maximum(jnp.where(keep, reading + noise, 0.0), 0.0)
-
-        noisy = (params.sensor_dropout > 0) | (params.observation_noise > 0)
-        reading = jax.lax.cond(noisy, corrupt, lambda r: r, reading)
-        return jnp.where(state.alive[:, None], reading, 0.0).astype(jnp.float32)
+# -- (4) sensing ----------------------------------------------------------------------------
+def sector_masks(xb: Array, yb: Array) -> tuple[Array, Array, Array, Array]:
+    """SPEC's four body-frame sectors (front-left, back-left, back-right, front-right)."""
+    return ((xb > 0) & (yb >= 0), (xb <= 0) & (yb > 0), (xb < 0) & (yb <= 0), (xb >= 0) & (yb < 0))
 
 
-class ValuesSortFree(ObserveGated):
-    """Changes 1 + 2: sort-free order statistics in ``_step_values``."""
-
-    variadic = False
-
-    def _step_values(self, state: RoverState, params: RoverParams) -> tuple[Array, Array]:
-        if self.reward not in ("global", "local", "difference"):
-            return super()._step_values(state, params)
-        d2, delta = self._poi_geometry(state, params)
-        eligible = (d2 <= jnp.square(params.observation_radius)) & state.alive[None, :]
-        full, removed, alone = closed_form_step_values_opt(
-            delta, eligible, state.poi_values, self.coupling, self.variadic
-        )
-        if self.reward == "global":
-            return full, full[None, :]
-        if self.reward == "local":
-            return full, alone.T
-        return full, jnp.concatenate([full[None, :], removed.T], axis=0)
+def sum_where_reduce(weights: Array, masks: tuple[Array, ...]) -> Array:
+    """``stack([sum(where(m, weights, 0), -1) for m in masks], -1)`` as ONE variadic reduce."""
+    zero = jnp.zeros((), weights.dtype)
+    terms = tuple(jnp.where(m, weights, zero) for m in masks)
+    out = jax.lax.reduce(
+        terms,
+        (zero,) * len(terms),
+        lambda a, b: tuple(x + y for x, y in zip(a, b, strict=True)),
+        (weights.ndim - 1,),
+    )
+    return jnp.stack(out, axis=-1)
 
 
-class SenseWhere(ValuesSortFree):
-    """Changes 1 + 2 + 3: split-coordinate sensing with where-sums per sector."""
-
-    def sense(self, state: RoverState, params: RoverParams) -> Array:
-        return sense_opt(self, state, params, self.variadic)
-
-
-class Variadic(SenseWhere):
-    """Changes 1–3 + 5: the sector sums and the order statistics as variadic reductions."""
-
-    variadic = True
-
-
-def sense_opt(
-    env: RoverEnv, state: RoverState, params: RoverParams, variadic: bool = False
-) -> Array:
-    """``RoverEnv.sense`` with x / y split and sector sums by ``where`` (no einsum).
-
-    ``variadic``: the four sector sums of each reading in one variadic reduce.
-    """
+def sense_opt(env: RoverEnv, state: RoverState, params: RoverParams) -> Array:
+    """``RoverEnv.sense``: x / y split, sector sums by one variadic reduce (no einsum)."""
     px, py = state.positions[:, 0], state.positions[:, 1]
     cos, sin = jnp.cos(state.headings)[:, None], jnp.sin(state.headings)[:, None]
 
@@ -246,24 +171,190 @@ def sense_opt(
     def per_sector(w: Array, xb: Array, yb: Array) -> Array:
         if env.n_sectors != 4:
             return jnp.einsum("nk,nks->ns", w, env.sectors(xb, yb))
-        masks = (
-            (xb > 0) & (yb >= 0),
-            (xb <= 0) & (yb > 0),
-            (xb < 0) & (yb <= 0),
-            (xb >= 0) & (yb < 0),
-        )
-        if variadic:
-            return sum_where_reduce(w, masks)
-        return jnp.stack([jnp.sum(jnp.where(m, w, 0.0), axis=-1) for m in masks], axis=-1)
+        return sum_where_reduce(w, sector_masks(xb, yb))
 
     return jnp.concatenate([per_sector(rover_w, rx, ry), per_sector(poi_w, qx, qy)], axis=-1)
 
 
-def lazy_reset_step(env: RoverEnv) -> Callable[..., Any]:
-    """Change 4 (core): vmapped ``env.step`` whose vmapped reset runs only if any env is done.
+def sense_d2_only(env: RoverEnv, state: RoverState, params: RoverParams) -> Array:
+    """``RoverEnv.sense`` verbatim except change 2 (explicit ``dx*dx + dy*dy``)."""
+    pos, heading = state.positions, state.headings
+    cos, sin = jnp.cos(heading)[:, None], jnp.sin(heading)[:, None]
 
-    Equal to ``vmap(env.step)``: the same key split, the same merge; the reset is skipped only
-    when no environment of the batch needs it.
+    def body_frame(delta_xy: Array) -> tuple[Array, Array]:
+        x_b = cos * delta_xy[..., 0] + sin * delta_xy[..., 1]
+        y_b = -sin * delta_xy[..., 0] + cos * delta_xy[..., 1]
+        return x_b, y_b
+
+    def sq(d: Array) -> Array:
+        return d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1]
+
+    rover_delta = pos[None, :, :] - pos[:, None, :]
+    rd2 = sq(rover_delta)
+    others = (~jnp.eye(env.num_agents, dtype=bool)) & state.alive[None, :]
+    rover_weight = jnp.where(
+        others & (rd2 <= jnp.square(params.communication_radius)),
+        1.0 / metric_distance(rd2, params.delta_min, env.distance_metric),
+        0.0,
+    )
+    poi_delta = state.poi_positions[None, :, :] - pos[:, None, :]
+    pd2 = sq(poi_delta)
+    poi_weight = jnp.where(
+        pd2 <= jnp.square(params.poi_sensing_radius),
+        state.poi_values[None, :] / metric_distance(pd2, params.delta_min, env.distance_metric),
+        0.0,
+    )
+    rover_sectors = env.sectors(*body_frame(rover_delta))
+    poi_sectors = env.sectors(*body_frame(poi_delta))
+    rover_reading = jnp.einsum("nk,nks->ns", rover_weight, rover_sectors)
+    poi_reading = jnp.einsum("nk,nks->ns", poi_weight, poi_sectors)
+    return jnp.concatenate([rover_reading, poi_reading], axis=-1)
+
+
+# -- (5) start states -----------------------------------------------------------------------
+def sample_start_opt(
+    key: Array, params: Any, n_rovers: int, n_pois: int, max_steps: int, poi_layout: str
+) -> tuple[Array, Array, Array, Array, Array, Array]:
+    """``generator.sample_start`` with the failure draws skipped when their probability is 0."""
+    k_r, k_a, k_h, k_dead, k_fail, k_when, k_poi, k_val = jax.random.split(key, 8)
+    radius = params.start_radius * jnp.sqrt(jax.random.uniform(k_r, (n_rovers,)))
+    angle = jax.random.uniform(k_a, (n_rovers,), minval=0.0, maxval=2 * jnp.pi)
+    centre = jnp.stack([params.start_x, params.start_y]).astype(jnp.float32)
+    positions = centre + jnp.stack([radius * jnp.cos(angle), radius * jnp.sin(angle)], -1)
+    upper = jnp.stack([params.world_width, params.world_height])
+    positions = jnp.clip(positions, 0.0, upper).astype(jnp.float32)
+    headings = jax.random.uniform(k_h, (n_rovers,), minval=-jnp.pi, maxval=jnp.pi)
+    alive = jax.lax.cond(
+        params.dead_at_start_prob > 0,
+        lambda: jax.random.uniform(k_dead, (n_rovers,)) >= params.dead_at_start_prob,
+        lambda: jnp.ones((n_rovers,), bool),
+    )
+
+    def failures() -> Array:
+        fails = jax.random.uniform(k_fail, (n_rovers,)) < params.failure_prob
+        when = jax.random.randint(k_when, (n_rovers,), 1, max_steps + 1)
+        return jnp.where(fails, when, max_steps + 1).astype(jnp.int32)
+
+    fail_step = jax.lax.cond(
+        params.failure_prob > 0, failures, lambda: jnp.full((n_rovers,), max_steps + 1, jnp.int32)
+    )
+    if poi_layout == "random":
+        poi_positions = jax.random.uniform(k_poi, (n_pois, 2)) * upper
+        poi_values = jax.random.uniform(
+            k_val, (n_pois,), minval=params.poi_value_low, maxval=params.poi_value_high
+        )
+    else:
+        poi_positions = jnp.asarray(params.poi_positions, jnp.float32)
+        poi_values = jnp.asarray(params.poi_values, jnp.float32)
+    return (
+        positions,
+        headings.astype(jnp.float32),
+        alive,
+        fail_step,
+        poi_positions.astype(jnp.float32),
+        poi_values.astype(jnp.float32),
+    )
+
+
+# -- the cumulative variants ----------------------------------------------------------------
+class Opt1(RoverEnv):
+    """(1): the noise / dropout draws behind ``lax.cond``."""
+
+    def _observe(self, key: Array, state: RoverState, params: RoverParams) -> Array:
+        reading = self.sense(state, params)
+
+        def corrupt(reading: Array) -> Array:
+            key_drop, key_noise = jax.random.split(key)
+            keep = jax.random.uniform(key_drop, reading.shape) >= params.sensor_dropout
+            noise = params.observation_noise * jax.random.normal(key_noise, reading.shape)
+            return jnp.maximum(jnp.where(keep, reading + noise, 0.0), 0.0)
+
+        noisy = (params.sensor_dropout > 0) | (params.observation_noise > 0)
+        reading = jax.lax.cond(noisy, corrupt, lambda r: r, reading)
+        return jnp.where(state.alive[:, None], reading, 0.0).astype(jnp.float32)
+
+
+class Opt2(Opt1):
+    """(1)–(2): explicit squared distances (no size-2 reductions)."""
+
+    def _poi_geometry(self, state: RoverState, params: RoverParams) -> tuple[Array, Array]:
+        dx = state.poi_positions[:, None, 0] - state.positions[None, :, 0]
+        dy = state.poi_positions[:, None, 1] - state.positions[None, :, 1]
+        d2 = dx * dx + dy * dy
+        return d2, metric_distance(d2, params.delta_min, self.distance_metric)
+
+    @staticmethod
+    def _rover_d2(positions: Array) -> Array:
+        dx = positions[:, None, 0] - positions[None, :, 0]
+        dy = positions[:, None, 1] - positions[None, :, 1]
+        return dx * dx + dy * dy
+
+    def sense(self, state: RoverState, params: RoverParams) -> Array:
+        return sense_d2_only(self, state, params)
+
+
+class Opt3(Opt2):
+    """(1)–(3): sort-free order statistics (variadic reduce) in ``_step_values``."""
+
+    def _step_values(self, state: RoverState, params: RoverParams) -> tuple[Array, Array]:
+        if self.reward not in ("global", "local", "difference"):
+            return super()._step_values(state, params)
+        d2, delta = self._poi_geometry(state, params)
+        eligible = (d2 <= jnp.square(params.observation_radius)) & state.alive[None, :]
+        full, removed, alone = closed_form_step_values_opt(
+            delta, eligible, state.poi_values, self.coupling
+        )
+        if self.reward == "global":
+            return full, full[None, :]
+        if self.reward == "local":
+            return full, alone.T
+        return full, jnp.concatenate([full[None, :], removed.T], axis=0)
+
+
+class Opt4(Opt3):
+    """(1)–(4): sensing with split coordinates and one variadic reduce per reading."""
+
+    def sense(self, state: RoverState, params: RoverParams) -> Array:
+        return sense_opt(self, state, params)
+
+
+class Opt5(Opt4):
+    """(1)–(5): failure draws at reset only when their probability is > 0."""
+
+    def reset_env(self, key: Array, params: RoverParams) -> tuple[RoverState, TimeStep]:
+        positions, headings, alive, fail_step, poi_pos, poi_val = sample_start_opt(
+            key, params, self.num_agents, self.n_pois, self.max_steps, self.poi_layout
+        )
+        state = RoverState(
+            positions=positions,
+            headings=headings,
+            alive=alive,
+            fail_step=fail_step,
+            poi_positions=poi_pos,
+            poi_values=poi_val,
+            best_objective=jnp.zeros((self.n_pois,), jnp.float32),
+            best=jnp.zeros((len(self._weights), self.n_pois), jnp.float32),
+            time=jnp.int32(0),
+        )
+        obs = self._observe(jax.random.fold_in(key, 1), state, params)
+        zeros = jnp.zeros((self.num_agents,), jnp.float32)
+        ts = TimeStep(
+            obs=obs,
+            final_obs=obs,
+            reward=zeros,
+            terminated=jnp.asarray(False),
+            truncated=jnp.asarray(False),
+            alive=alive,
+            action_mask=jnp.ones((self.num_agents, 1), bool),
+            info=RoverMetrics(jnp.float32(0.0), jnp.int32(0), zeros),
+        )
+        return state, ts
+
+
+def step_batch(env: Any) -> Callable[..., Any]:
+    """(6) core: ``vmap(env.step)`` whose vmapped reset runs only when any env is done.
+
+    Same key split and merge as ``MultiAgentEnv.step``; bit-identical results.
     """
     step_env = jax.vmap(env.step_env, in_axes=(0, 0, 0, None))
     reset_env = jax.vmap(env.reset_env, in_axes=(0, None))
@@ -281,8 +372,7 @@ def lazy_reset_step(env: RoverEnv) -> Callable[..., Any]:
             reset_state, reset_ts = reset_env(key_reset, params)
 
             def pick(r: Array, s: Array) -> Array:
-                d = done.reshape(done.shape + (1,) * (s.ndim - 1))
-                return jnp.where(d, r, s)
+                return jnp.where(done.reshape(done.shape + (1,) * (s.ndim - 1)), r, s)
 
             state = jax.tree_util.tree_map(pick, reset_state, next_state)
             ts = ts.replace(
@@ -297,30 +387,53 @@ def lazy_reset_step(env: RoverEnv) -> Callable[..., Any]:
     return step
 
 
+VARIANTS: tuple[tuple[str, type[RoverEnv], bool], ...] = (
+    ("orig", RoverEnv, False),
+    ("+1 gated noise", Opt1, False),
+    ("+2 explicit d2", Opt2, False),
+    ("+3 sort-free order stats", Opt3, False),
+    ("+4 variadic sector sums", Opt4, False),
+    ("+5 gated failure draws", Opt5, False),
+    ("+6 lazy batched reset (core)", Opt5, True),
+)
+
+
 # -- set-up ----------------------------------------------------------------------------------
 def goal_overrides(reward: str = "difference", n: int = 10, m: int = 20, coupling: int = 1) -> dict:
-    """10 rovers / 20 POIs on the 40 × 40 world, a fixed random layout (as compare_anchors)."""
+    """N rovers / M POIs on the 40 × 40 world, a fixed random layout (seed 20, values 1–10)."""
     rng = np.random.default_rng(20)
     pos = rng.uniform(2.0, 38.0, (m, 2)).astype(np.float32)
     val = rng.uniform(1.0, 10.0, m).astype(np.float32)
-    return {"n_rovers": n, "n_pois": m, "reward": reward, "coupling": coupling,
-            "poi_positions": pos, "poi_values": val}
+    return {
+        "n_rovers": n,
+        "n_pois": m,
+        "reward": reward,
+        "coupling": coupling,
+        "poi_positions": pos,
+        "poi_values": val,
+    }
 
 
 def build(cls: type[RoverEnv], overrides: dict) -> tuple[RoverEnv, RoverParams]:
-    """``make("rover-v0", …)`` but with the environment class ``cls``."""
+    """``make("rover-v0", "paper-fig4", **overrides)`` with the environment class ``cls``."""
     env0, params = spacemarl.make("rover-v0", "paper-fig4", **overrides)
     env = cls(
-        n_rovers=env0.num_agents, n_pois=env0.n_pois, max_steps=env0.max_steps,
-        coupling=env0.coupling, n_sectors=env0.n_sectors, reward=env0.reward,
-        distance_metric=env0.distance_metric, bounded=env0.bounded, poi_layout=env0.poi_layout,
+        n_rovers=env0.num_agents,
+        n_pois=env0.n_pois,
+        max_steps=env0.max_steps,
+        coupling=env0.coupling,
+        n_sectors=env0.n_sectors,
+        reward=env0.reward,
+        distance_metric=env0.distance_metric,
+        bounded=env0.bounded,
+        poi_layout=env0.poi_layout,
     )
     return env, params
 
 
-def full_rollout(env: RoverEnv, batch: int, steps: int, step_fn: Callable | None = None) -> Callable:
-    """The benchmark's rollout (as ``spacemarl.bench.make_rollout``), optionally another step."""
-    step = step_fn or jax.vmap(env.step, in_axes=(0, 0, 0, None))
+def full_rollout(env: RoverEnv, batch: int, steps: int, lazy: bool = False) -> Callable:
+    """The benchmark's rollout (as ``spacemarl.bench.make_rollout``); ``lazy``: change 6."""
+    step = step_batch(env) if lazy else jax.vmap(env.step, in_axes=(0, 0, 0, None))
 
     def run(state: Any, ts: Any, key: Array, params: Any) -> Any:
         act = jax.vmap(lambda k, t: sample_actions(env, k, t, params))
@@ -330,9 +443,9 @@ def full_rollout(env: RoverEnv, batch: int, steps: int, step_fn: Callable | None
             k_act, k_step = jax.random.split(k)
             actions = act(jax.random.split(k_act, batch), ts)
             state, ts = step(jax.random.split(k_step, batch), state, actions, params)
-            return (state, ts), (ts.obs[:, :2].sum(), ts.reward.sum())
+            return (state, ts), None
 
-        return jax.lax.scan(body, (state, ts), jax.random.split(key, steps))
+        return jax.lax.scan(body, (state, ts), jax.random.split(key, steps))[0]
 
     return jax.jit(run)
 
@@ -341,92 +454,99 @@ def component_loop(fn: Callable, steps: int) -> Callable:
     """Scan ``fn(state, key, params) -> pytree`` ``steps`` times with a fresh key each step.
 
     The sum of every output leaf per environment nudges the positions and headings, so that no
-    part of ``fn`` is loop-invariant (hoisted) or dead (eliminated).
+    part of ``fn`` is loop-invariant (hoisted) or unused (eliminated).
     """
 
     def run(state: Any, key: Array, params: Any) -> Any:
-        def body(carry: Any, i: Array) -> Any:
-            s = carry
+        def body(s: Any, i: Array) -> Any:
             out = fn(s, jax.random.fold_in(key, i), params)
             total = sum(
                 jnp.sum(x.astype(jnp.float32).reshape(x.shape[0], -1), axis=-1)
                 for x in jax.tree_util.tree_leaves(out)
             )
-            s = s.replace(
+            return s.replace(
                 positions=s.positions + 1e-7 * total[:, None, None],
                 headings=s.headings + 1e-7 * total[:, None],
-            )
-            return s, None
+            ), None
 
         return jax.lax.scan(body, state, jnp.arange(steps))[0]
 
     return jax.jit(run)
 
 
-def interleaved(cases: dict[str, tuple[Callable, tuple]], rounds: int) -> dict[str, list[float]]:
-    """Warm each case up, then time one call of every case per round, round after round."""
+Timing = dict[str, dict[str, list[float]]]
+
+
+def interleaved(cases: dict[str, tuple[Callable, tuple]], rounds: int) -> Timing:
+    """Warm every case up, then time one call of each per round; wall and CPU seconds."""
     for fn, args in cases.values():
         jax.block_until_ready(fn(*args))
-    times: dict[str, list[float]] = {name: [] for name in cases}
+    out: Timing = {name: {"wall": [], "cpu": []} for name in cases}
     for _ in range(rounds):
         for name, (fn, args) in cases.items():
-            t0 = CLOCK()
+            w0, c0 = time.perf_counter(), time.process_time()
             jax.block_until_ready(fn(*args))
-            times[name].append(CLOCK() - t0)
-    return times
+            out[name]["wall"].append(time.perf_counter() - w0)
+            out[name]["cpu"].append(time.process_time() - c0)
+    return out
 
 
-def report(title: str, times: dict[str, list[float]], batch: int, steps: int, base: str) -> None:
-    """Print ms per step and env-steps/s (min and median over rounds) and speed-up vs ``base``."""
-    print(f"\n{title} (batch {batch}, {steps} steps/call, {len(next(iter(times.values())))} rounds)")
-    print(f"{'case':44s} {'ms/step min':>11s} {'median':>8s} {'env-steps/s (min)':>18s} {'×':>6s}")
-    ref = min(times[base])
-    for name, ts in times.items():
-        best = min(ts)
-        print(f"{name:44s} {best / steps * 1e3:11.2f} {statistics.median(ts) / steps * 1e3:8.2f} "
-              f"{batch * steps / best:18.3e} {ref / best:6.2f}")
+def show(title: str, times: Timing, batch: int, steps: int, base: str | None = None) -> None:
+    """Print ms per step (wall min, CPU min), env-steps/s by wall min, speed-ups vs ``base``."""
+    base = base or next(iter(times))
+    print(
+        f"\n{title} — batch {batch}, {steps} steps per call, "
+        f"{len(times[base]['wall'])} rounds; ms per step; speed-up vs {base!r}"
+    )
+    print(
+        f"  {'case':40s} {'wall min':>9s} {'(median)':>9s} {'cpu min':>8s} "
+        f"{'env-steps/s':>12s} {'× wall':>7s} {'× cpu':>6s}"
+    )
+    bw, bc = min(times[base]["wall"]), min(times[base]["cpu"])
+    for name, t in times.items():
+        w, c = min(t["wall"]), min(t["cpu"])
+        print(
+            f"  {name:40s} {w / steps * 1e3:9.2f} {statistics.median(t['wall']) / steps * 1e3:9.2f}"
+            f" {c / steps * 1e3:8.2f} {batch * steps / w:12.3e} {bw / w:7.2f} {bc / c:6.2f}"
+        )
 
 
 # -- checks ----------------------------------------------------------------------------------
-def check_equal(overrides: dict, batch: int = 64, steps: int = 90) -> None:
-    """Original vs proposed env (and lazy-reset step): same obs, rewards and credit."""
+def check_equal(overrides: dict, batch: int = 32, steps: int = 90) -> None:
+    """Every variant (and the lazy batched reset) vs the original: equal rollouts."""
     env0, params = build(RoverEnv, overrides)
-    env1, _ = build(SenseWhere, overrides)
-    env2, _ = build(Variadic, overrides)
     key = jax.random.PRNGKey(3)
-    init = jax.jit(jax.vmap(env0.reset, in_axes=(0, None)))
-    state, ts = init(jax.random.split(key, batch), params)
-    outs = []
-    for env, step_fn in ((env0, None), (env1, None), (env1, lazy_reset_step(env1)), (env2, None)):
-        run = full_rollout(env, batch, steps, step_fn)
-        (s, t), _ = run(state, ts, key, params)
-        outs.append((s, t))
-    for i, (s, t) in enumerate(outs[1:], 1):
-        for name, a, b in (("obs", outs[0][1].obs, t.obs), ("reward", outs[0][1].reward, t.reward),
-                           ("credit", outs[0][1].info.credit, t.info.credit),
-                           ("positions", outs[0][0].positions, s.positions),
-                           ("best", outs[0][0].best, s.best)):
-            err = float(jnp.max(jnp.abs(a - b)))
-            scale = float(jnp.max(jnp.abs(a))) + 1e-12
-            ok = np.allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-5)
-            if not ok:
-                raise AssertionError(f"variant {i}: {name} differs (max |Δ| {err:.3g}, scale {scale:.3g})")
-    # order statistics on random rows with ties and infs
+    state, ts = jax.jit(jax.vmap(env0.reset, in_axes=(0, None)))(
+        jax.random.split(key, batch), params
+    )
+    (s0, t0) = full_rollout(env0, batch, steps)(state, ts, key, params)
+    for label, cls, lazy in VARIANTS[1:]:
+        env, _ = build(cls, overrides)
+        s, t = full_rollout(env, batch, steps, lazy)(state, ts, key, params)
+        for name, a, b in (
+            ("obs", t0.obs, t.obs),
+            ("reward", t0.reward, t.reward),
+            ("credit", t0.info.credit, t.info.credit),
+            ("alive", t0.alive, t.alive),
+            ("positions", s0.positions, s.positions),
+            ("best", s0.best, s.best),
+            ("fail_step", s0.fail_step, s.fail_step),
+        ):
+            if not np.allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-5):
+                err = float(
+                    jnp.max(jnp.abs(jnp.asarray(a, jnp.float32) - jnp.asarray(b, jnp.float32)))
+                )
+                raise AssertionError(f"{label}: {name} differs (max |Δ| {err:.3g})")
     rng = np.random.default_rng(0)
     x = rng.integers(0, 6, (4096, 10)).astype(np.float32)
     x[rng.random(x.shape) < 0.3] = np.inf
-    for width in (2, 3, 4):
+    for width in (1, 2, 3, 4):
         want = -jax.lax.top_k(-jnp.asarray(x), width)[0]
-        got = smallest_sorted(jnp.asarray(x), width)
-        assert np.array_equal(np.asarray(want), np.asarray(got)), width
-        got = smallest_sorted_reduce(jnp.asarray(x), width)
-        assert np.array_equal(np.asarray(want), np.asarray(got)), width
-    s1, s2 = two_smallest(jnp.asarray(x))
-    want = -jax.lax.top_k(-jnp.asarray(x), 2)[0]
-    assert np.array_equal(np.asarray(want[:, 0]), np.asarray(s1))
-    assert np.array_equal(np.asarray(want[:, 1]), np.asarray(s2))
-    print(f"equal outputs: original vs proposed ({overrides['reward']}, coupling "
-          f"{overrides.get('coupling', 1)}), {steps} steps at batch {batch}: ok")
+        assert np.array_equal(
+            np.asarray(want), np.asarray(smallest_sorted_reduce(jnp.asarray(x), width))
+        )
+    extra = {k: v for k, v in overrides.items() if k not in ("poi_positions", "poi_values")}
+    print(f"  equal rollouts, every variant vs orig: {extra}: ok")
 
 
 # -- main ------------------------------------------------------------------------------------
@@ -436,130 +556,152 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--batch", type=int, default=8192)
     p.add_argument("--steps", type=int, default=40)
     p.add_argument("--rounds", type=int, default=5)
-    p.add_argument("--quick", action="store_true")
-    p.add_argument("--cpu-time", action="store_true", help="time by process CPU time")
     p.add_argument("--skip", default="", help="comma list of: check,components,full,matched")
     args = p.parse_args(argv)
-    rounds = 3 if args.quick else args.rounds
-    global CLOCK
-    if args.cpu_time:
-        CLOCK = time.process_time
-    skip = set(args.skip.split(","))
-    B, T = args.batch, args.steps
-    print(f"jax {jax.__version__} {jax.default_backend()}; load {open('/proc/loadavg').read().split()[:3]}")
+    rounds, skip, B, T = args.rounds, set(args.skip.split(",")), args.batch, args.steps
+    with open("/proc/loadavg") as f:
+        load = f.read().split()[:3]
+    print(f"jax {jax.__version__} ({jax.default_backend()}), load average {'/'.join(load)}")
 
     if "check" not in skip:
+        print("checks (batch 32, 90 steps, auto-resets included):")
         check_equal(goal_overrides("difference"))
-        check_equal(goal_overrides("global", n=5, m=7, coupling=2))
-        check_equal(goal_overrides("difference", n=9, m=6, coupling=3))
+        check_equal(goal_overrides("global"))
+        check_equal({**goal_overrides("global", n=5, m=7, coupling=2), "observation_radius": 5.0})
+        check_equal(goal_overrides("local", n=9, m=6, coupling=3))
+        check_equal(
+            {
+                **goal_overrides("difference"),
+                "sensor_dropout": 0.2,
+                "observation_noise": 0.1,
+                "failure_prob": 0.3,
+                "dead_at_start_prob": 0.1,
+            }
+        )
 
     ov = goal_overrides("difference")
+    envs = {label: build(cls, ov)[0] for label, cls, _ in VARIANTS[:-1]}
     env0, params = build(RoverEnv, ov)
-    env1, _ = build(SenseWhere, ov)
-    env2, _ = build(Variadic, ov)
-    keys = jax.random.split(jax.random.PRNGKey(0), B)
-    state, ts = jax.jit(jax.vmap(env0.reset, in_axes=(0, None)))(keys, params)
-    actions = jax.random.uniform(jax.random.PRNGKey(1), (B, env0.num_agents, 2), minval=-1, maxval=1)
-    step_keys = jax.random.split(jax.random.PRNGKey(2), B)
+    state, ts = jax.jit(jax.vmap(env0.reset, in_axes=(0, None)))(
+        jax.random.split(jax.random.PRNGKey(0), B), params
+    )
+    actions = jax.random.uniform(
+        jax.random.PRNGKey(1), (B, env0.num_agents, 2), minval=-1, maxval=1
+    )
 
     if "components" not in skip:
-        V = jax.vmap  # noqa: N806
-        env_g, _ = build(ObserveGated, ov)
-
-        def comp(f: Callable) -> tuple[Callable, tuple]:
-            return component_loop(f, T), (state, jax.random.PRNGKey(7), params)
+        V = jax.vmap
+        e1, e2, e3, e4, e5 = (envs[v[0]] for v in VARIANTS[1:6])
 
         def keys_of(k: Array) -> Array:
             return jax.random.split(k, B)
 
-        sv = lambda e: lambda s, k, p: V(lambda x: e._step_values(x, p))(s)  # noqa: E731
-        se = lambda e: lambda s, k, p: V(e.step_env, in_axes=(0, 0, 0, None))(  # noqa: E731
-            keys_of(k), s, actions, p)
-        st_ = lambda e: lambda s, k, p: V(e.step, in_axes=(0, 0, 0, None))(  # noqa: E731
-            keys_of(k), s, actions, p)
-        rs = lambda e: lambda s, k, p: V(lambda kk: e.reset_env(kk, p))(keys_of(k))  # noqa: E731
-        # component: [(label, fn)], the first is the original
-        groups: dict[str, list[tuple[str, Callable]]] = {
-            "sense": [
-                ("orig: einsum over one-hot sectors", lambda s, k, p: V(lambda x: env0.sense(x, p))(s)),
-                ("(3) split xy + 4 where-sums", lambda s, k, p: V(lambda x: sense_opt(env1, x, p))(s)),
-                ("(5) … as one variadic reduce",
-                 lambda s, k, p: V(lambda x: sense_opt(env1, x, p, True))(s)),
-            ],
-            "observe = sense + noise draws": [
-                ("orig", lambda s, k, p: V(lambda kk, x: env0._observe(kk, x, p))(keys_of(k), s)),
-                ("(1) draws behind lax.cond",
-                 lambda s, k, p: V(lambda kk, x: env_g._observe(kk, x, p))(keys_of(k), s)),
-            ],
-            "step values D (C=11, M=20)": [
-                ("orig: lax.top_k (a stable sort)", sv(env0)),
-                ("(2) min + tie count", sv(env1)),
-                ("(5) one variadic (s1, s2) reduce", sv(env2)),
-            ],
-            "move (+ drawing the actions)": [
-                ("orig", lambda s, k, p: V(lambda x, a: env0.move(x.positions, x.headings, a, x.alive, p))(
-                    s, jax.random.uniform(k, (B, env0.num_agents, 2), minval=-1, maxval=1))),
-            ],
-            "reset_env": [("orig", rs(env0)), ("(1)+(3)", rs(env1)), ("(1)+(3)+(5)", rs(env2))],
-            "sample_actions (+ split(k, B))": [
-                ("core", lambda s, k, p: V(lambda kk: sample_actions(env0, kk, ts, p))(keys_of(k))),
-            ],
-            "split(k, B) alone": [("", lambda s, k, p: jax.random.key_data(keys_of(k)))],
-            "step_env (no auto-reset)": [("orig", se(env0)), ("(1)+(2)+(3)", se(env1)),
-                                         ("(1)+(2)+(3)+(5)", se(env2))],
-            "env.step (auto-reset)": [("orig", st_(env0)), ("(1)+(2)+(3)", st_(env1)),
-                                      ("(1)+(2)+(3)+(5)", st_(env2))],
+        def comp(f: Callable) -> tuple[Callable, tuple]:
+            return component_loop(f, T), (state, jax.random.PRNGKey(7), params)
+
+        def sense(fn: Callable) -> Callable:
+            return lambda s, k, p: V(lambda x: fn(x, p))(s)
+
+        def values(e: RoverEnv) -> Callable:
+            return lambda s, k, p: V(lambda x: e._step_values(x, p))(s)
+
+        def reset(e: RoverEnv) -> Callable:
+            return lambda s, k, p: V(lambda kk: e.reset_env(kk, p))(keys_of(k))
+
+        def step_env(e: RoverEnv) -> Callable:
+            return lambda s, k, p: V(e.step_env, in_axes=(0, 0, 0, None))(keys_of(k), s, actions, p)
+
+        def step(e: RoverEnv) -> Callable:
+            return lambda s, k, p: V(e.step, in_axes=(0, 0, 0, None))(keys_of(k), s, actions, p)
+
+        groups: dict[str, dict[str, Callable]] = {
+            "sense (no noise)": {
+                "orig (einsum over one-hot sectors)": sense(lambda x, p: env0.sense(x, p)),
+                "(2) explicit d2, einsum kept": sense(lambda x, p: sense_d2_only(env0, x, p)),
+                "(2)+(4) split xy, variadic sums": sense(lambda x, p: sense_opt(env0, x, p)),
+            },
+            "observe = sense + noise draws": {
+                "orig": lambda s, k, p: V(lambda kk, x: env0._observe(kk, x, p))(keys_of(k), s),
+                "(1) draws behind lax.cond": lambda s, k, p: V(lambda kk, x: e1._observe(kk, x, p))(
+                    keys_of(k), s
+                ),
+            },
+            "step values D (11 × 20 per env)": {
+                "orig (top_k = sort; sum over size 2)": values(env0),
+                "(2) explicit d2": values(e2),
+                "(2)+(3) variadic order statistics": values(e3),
+            },
+            "move": {
+                "orig": lambda s, k, p: V(
+                    lambda x, a: env0.move(x.positions, x.headings, a, x.alive, p)
+                )(s, actions),
+            },
+            "reset_env": {
+                "orig": reset(env0),
+                "(1)+(2)+(4)": reset(e4),
+                "(1)+(2)+(4)+(5)": reset(e5),
+            },
+            "sample_actions (with split(k, B))": {
+                "core": lambda s, k, p: V(lambda kk: sample_actions(env0, kk, ts, p))(keys_of(k)),
+            },
+            "step_env (no auto-reset)": {"orig": step_env(env0), "(1)-(4)": step_env(e4)},
+            "env.step (auto-reset)": {"orig": step(env0), "(1)-(5)": step(e5)},
         }
-        cases: dict[str, tuple[Callable, tuple]] = {}
-        for name, variants in groups.items():
-            for label, fn in variants:
-                cases[f"{name} | {label}"] = comp(fn)
+        cases = {f"{g} | {n}": comp(fn) for g, d in groups.items() for n, fn in d.items()}
         times = interleaved(cases, rounds)
-        print(f"\ncomponents, 10 rovers / 20 POIs, D (batch {B}, {T} steps/call, {rounds} rounds; "
-              "ms per step: min [median]; × = speed-up over the first line of the group)")
-        for name, variants in groups.items():
-            print(f"  {name}")
-            base = min(times[f"{name} | {variants[0][0]}"])
-            for label, _ in variants:
-                t = times[f"{name} | {label}"]
-                print(f"      {label:40s} {min(t) / T * 1e3:8.2f} [{statistics.median(t) / T * 1e3:7.2f}]"
-                      f"  {base / min(t):5.2f}×")
+        print(
+            f"\ncomponents, 10 rovers / 20 POIs, D — batch {B}, {T} steps per call, "
+            f"{rounds} rounds; ms per step: wall min (median), CPU min; "
+            "× = wall-min speed-up over the group's first line"
+        )
+        for g, d in groups.items():
+            print(f"  {g}")
+            first = min(times[f"{g} | {next(iter(d))}"]["wall"])
+            for n in d:
+                t = times[f"{g} | {n}"]
+                print(
+                    f"      {n:40s} {min(t['wall']) / T * 1e3:8.2f} "
+                    f"({statistics.median(t['wall']) / T * 1e3:7.2f}) "
+                    f"{min(t['cpu']) / T * 1e3:8.2f}"
+                    f"  {first / min(t['wall']):6.2f}×"
+                )
 
     if "full" not in skip:
-        variants: dict[str, tuple[Callable, tuple]] = {}
         for reward in ("difference", "global"):
             ov = goal_overrides(reward)
-            for label, cls, lazy in (
-                ("orig", RoverEnv, False),
-                ("1 gated noise", ObserveGated, False),
-                ("1+2 + sort-free", ValuesSortFree, False),
-                ("1+2+3 + where-sum sense", SenseWhere, False),
-                ("1+2+3+5 + variadic reductions", Variadic, False),
-                ("1+2+3+5+4 + lazy batched reset", Variadic, True),
-            ):
-                env, params = build(cls, ov)
-                run = full_rollout(env, B, T, lazy_reset_step(env) if lazy else None)
-                variants[f"{reward[:4]} {label}"] = (run, (state, ts, jax.random.PRNGKey(5), params))
-        times = interleaved(variants, rounds)
-        report("full benchmark step (random actions + env.step), 10 rovers / 20 POIs", times, B, T,
-               "diff orig")
+            cases = {}
+            for label, cls, lazy in VARIANTS:
+                env, prm = build(cls, ov)
+                cases[label] = (
+                    full_rollout(env, B, T, lazy),
+                    (state, ts, jax.random.PRNGKey(5), prm),
+                )
+            show(
+                f"full benchmark step (random actions + env.step), 10 rovers / 20 POIs, {reward}",
+                interleaved(cases, rounds),
+                B,
+                T,
+            )
 
     if "matched" not in skip:
-        ov = goal_overrides("global", n=5, m=7, coupling=2)
-        ov["observation_radius"] = 5.0
-        variants = {}
+        ov = {**goal_overrides("global", n=5, m=7, coupling=2), "observation_radius": 5.0}
         for batch in (1024, B):
-            k = jax.random.split(jax.random.PRNGKey(0), batch)
-            for label, cls, lazy in (("orig", RoverEnv, False), ("1+2+3", SenseWhere, False),
-                                     ("1+2+3+5", Variadic, False), ("1+2+3+5+4", Variadic, True)):
-                env, params = build(cls, ov)
-                st, t0 = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))(k, params)
-                run = full_rollout(env, batch, T, lazy_reset_step(env) if lazy else None)
-                variants[f"b{batch} {label}"] = (run, (st, t0, jax.random.PRNGKey(5), params))
-        times = interleaved(variants, rounds)
-        for batch in (1024, B):
-            sub = {n: v for n, v in times.items() if n.startswith(f"b{batch} ")}
-            report("matched setting (5 rovers, 7 POIs, k=2, G)", sub, batch, T, f"b{batch} orig")
+            cases = {}
+            for label, cls, lazy in VARIANTS:
+                env, prm = build(cls, ov)
+                st, t0 = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))(
+                    jax.random.split(jax.random.PRNGKey(0), batch), prm
+                )
+                cases[label] = (
+                    full_rollout(env, batch, T, lazy),
+                    (st, t0, jax.random.PRNGKey(5), prm),
+                )
+            show(
+                "matched setting (5 rovers, 7 POIs, coupling 2, G, r_obs 5)",
+                interleaved(cases, rounds),
+                batch,
+                T,
+            )
     return 0
 
 

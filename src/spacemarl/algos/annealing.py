@@ -1,7 +1,7 @@
 """Simulated-annealing policy search (seed 000): one flat MLP per agent, one SA chain per agent.
 
-Decision ("online" SA, documented in the config): every agent runs its own annealing chain on
-its own credit, and all agents propose at once. Each iteration
+Decision ("online" SA): every agent runs its own annealing chain on its own credit, and all
+agents propose at once. Each iteration
 
 1. every agent's current network is perturbed (each weight with probability ``mutation_prob``
    by N(0, ``mutation_std``²)), ``proposals`` times independently;
@@ -49,6 +49,8 @@ class AnnealingConfig:
         0.1, "probability p_mut that a proposal perturbs each weight", low=0.0, high=1.0
     )
     mutation_std: float = param(0.2, "std σ of a weight's Gaussian perturbation", low=0.0)
+    # in units of credit: on rover D (median worsening ≈ 0.01) T_0 = 0.1 accepts ~60 % of worse
+    # proposals at first, and 0.995 per iteration freezes the chain (T < 1e-3) by ~900
     initial_temperature: float = param(
         0.1, "temperature T_0 of the first iteration (units of credit)", low=0.0, low_open=True
     )

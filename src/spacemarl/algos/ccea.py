@@ -17,12 +17,10 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from spacemarl.algos.common.evolution import tournament_with_elite
-from spacemarl.algos.common.networks import FlatMLP, output_to_action
-from spacemarl.algos.common.rollout import TeamPolicy, run_episode
+from spacemarl.algos.common.evolution import NetworkTeam, evaluation_keys, tournament_with_elite
+from spacemarl.algos.common.rollout import TeamPolicy
 from spacemarl.core.env import MultiAgentEnv
 from spacemarl.core.params import param, validate_fields
-from spacemarl.core.spaces import Box
 
 Array = jax.Array
 
@@ -94,13 +92,6 @@ class CCEAMetrics:
     best_fitness: Array
 
 
-def _episode_objective(info: Any) -> Array:
-    """The system objective an environment reports in its metrics (``info.objective``)."""
-    if not hasattr(info, "objective"):
-        raise TypeError("CCEA needs an environment whose metrics carry `objective` (system G)")
-    return info.objective
-
-
 class CCEA:
     """CCEA under the algorithm contract: ``init``, ``run``, ``policy``.
 
@@ -113,21 +104,10 @@ class CCEA:
     def __init__(self, env: MultiAgentEnv[Any, Any], config: CCEAConfig | None = None) -> None:
         self.env = env
         self.config = config or CCEAConfig()
-        params = env.default_params()
-        obs_spec = env.observation_spec(params)
-        if not isinstance(obs_spec, Box) or len(obs_spec.shape) != 1:
-            raise TypeError(f"CCEA needs a flat Box observation, got {obs_spec!r}")
-        self.action_spec = env.action_spec(params)
-        out_dim = (
-            self.action_spec.shape[0]
-            if isinstance(self.action_spec, Box)
-            else env.n_actions(params)
+        self.team = NetworkTeam.for_env(
+            env, self.config.hidden_size, self.config.activation, owner="CCEA"
         )
-        self.network = FlatMLP(
-            (obs_spec.shape[0], self.config.hidden_size, out_dim),
-            self.config.activation,
-            self.config.activation,
-        )
+        self.network = self.team.network
         self.run = jax.jit(self._run, static_argnums=1)
 
     # -- contract ----------------------------------------------------------------------------
@@ -149,26 +129,15 @@ class CCEA:
     # -- pieces ------------------------------------------------------------------------------
     def team_policy(self, team: Array) -> TeamPolicy:
         """``team (n_agents, num_params)`` → a deterministic team policy."""
-
-        def act(obs: Array, key: Array) -> Array:
-            del key
-            out = jax.vmap(self.network.apply)(team, obs)
-            return output_to_action(out, self.action_spec, self.config.activation)
-
-        return act
+        return self.team.policy(team)
 
     def evaluate_team(self, team: Array, env_params: Any, keys: Array) -> tuple[Array, Array]:
         """Mean credit ``(n_agents,)`` and mean objective ``()`` of a team over ``keys (E, 2)``."""
-        results = jax.vmap(lambda k: run_episode(self.env, env_params, self.team_policy(team), k))(
-            keys
-        )
-        return jnp.mean(results.returns, axis=0), jnp.mean(_episode_objective(results.info))
+        return self.team.evaluate(team, env_params, keys)
 
     def evaluation_keys(self) -> Array:
         """The fixed evaluation keys ``(eval_episodes, 2)``, shared by every method and seed."""
-        return jax.random.split(
-            jax.random.PRNGKey(self.config.eval_seed), self.config.eval_episodes
-        )
+        return evaluation_keys(self.config.eval_seed, self.config.eval_episodes)
 
     def generation(self, state: CCEAState) -> tuple[CCEAState, CCEAMetrics]:
         """One generation: shuffle into teams, evaluate all teams, select and mutate."""
@@ -205,8 +174,3 @@ class CCEA:
             state, populations=populations, key=key, generation=state.generation + 1
         )
         return new_state, metrics
-
-
-def config_fields(config_cls: type) -> list[dataclasses.Field[Any]]:
-    """The documented fields of a config dataclass (for command lines and reports)."""
-    return [f for f in dataclasses.fields(config_cls) if "doc" in f.metadata]

@@ -14,18 +14,13 @@ from flax import serialization
 T = TypeVar("T")
 
 
-def _to_numpy(tree: Any) -> Any:
-    return jax.tree_util.tree_map(np.asarray, tree)
+def write_bytes_atomic(path: str | Path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` via a temporary file in the same folder and a rename.
 
-
-def save_pytree(path: str | Path, tree: Any) -> Path:
-    """Write ``tree`` (arrays, dataclass pytrees, PRNG keys as uint32 arrays) to ``path``.
-
-    The file is written to a temporary name and renamed, so a crash never leaves half a file.
+    A crash never leaves half a file: readers see the old content or the new one.
     """
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    data = serialization.msgpack_serialize(serialization.to_state_dict(_to_numpy(tree)))
     fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=out.name, suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as handle:
@@ -37,22 +32,19 @@ def save_pytree(path: str | Path, tree: Any) -> Path:
     return out
 
 
+def write_text_atomic(path: str | Path, text: str) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` atomically."""
+    return write_bytes_atomic(path, text.encode("utf-8"))
+
+
+def save_pytree(path: str | Path, tree: Any) -> Path:
+    """Write ``tree`` (arrays, dataclass pytrees, PRNG keys as uint32 arrays) to ``path``."""
+    host = jax.tree_util.tree_map(np.asarray, tree)
+    data = serialization.msgpack_serialize(serialization.to_state_dict(host))
+    return write_bytes_atomic(path, data)
+
+
 def load_pytree(path: str | Path, template: T) -> T:
     """Read a pytree saved by :func:`save_pytree` into the structure of ``template``."""
     raw = serialization.msgpack_restore(Path(path).read_bytes())
     return serialization.from_state_dict(template, raw)
-
-
-def write_text_atomic(path: str | Path, text: str) -> Path:
-    """Write ``text`` to ``path`` via a temporary file and a rename."""
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=out.name, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as handle:
-            handle.write(text)
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return out
