@@ -8,7 +8,10 @@
    VMAS ``discovery`` (5 agents, 7 targets, 2 agents per target) through
    ``benchmarks/anchor_vmas.py``, then the matched spacemarl rover through
    ``spacemarl.bench.run_worker``. Both: 100-step rollouts of uniform random actions, one
-   warm-up rollout, median of 3 timed rollouts, ``ru_maxrss`` of the process.
+   warm-up rollout, median of 3 timed rollouts, ``ru_maxrss`` of the process. The machine is
+   shared and its load changes within minutes (VMAS's many small PyTorch ops suffer most), so
+   each side is tried ``--rounds`` times (default 2), alternating, and the best try of each
+   side is kept; every try and the load average after it are in the JSON.
 3. The goal setting: rover with 10 rovers and 20 POIs, reward ``difference`` and ``global``, at
    batch 8192 and 65536 (the latter with ``--big-steps`` steps per rollout, default 20, to keep
    the run short; throughput per step does not depend on the rollout length once it is long
@@ -154,6 +157,17 @@ def run_ours(
     return run_worker(spec, timeout=timeout)
 
 
+def _with_load(row: dict[str, Any]) -> dict[str, Any]:
+    """``row`` with the 1-minute load average at its end (the machine is shared)."""
+    return {**row, "load_after": round(os.getloadavg()[0], 2)}
+
+
+def best_of(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """The row with the highest ``env_steps_per_s`` (the least disturbed try); errors last."""
+    ok = [r for r in rows if "error" not in r]
+    return max(ok, key=lambda r: r["env_steps_per_s"]) if ok else rows[-1]
+
+
 def _rate(row: dict[str, Any]) -> float | None:
     return None if "error" in row else float(row["env_steps_per_s"])
 
@@ -213,6 +227,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--no-goal", action="store_true", help="skip the 10-rover / 20-POI setting")
     p.add_argument("--no-anchor", action="store_true", help="skip the VMAS comparison")
     p.add_argument("--timeout", type=float, default=900.0, help="seconds per process")
+    p.add_argument(
+        "--rounds",
+        type=int,
+        default=2,
+        help="tries per side and batch, alternating VMAS / spacemarl; the best of each is kept",
+    )
     p.add_argument("--results", default=str(HERE / "results"), help="JSON output folder")
     args = p.parse_args(argv)
 
@@ -224,6 +244,7 @@ def main(argv: list[str] | None = None) -> int:
         "machine": machine,
         "steps": args.steps,
         "repeats": args.repeats,
+        "rounds": args.rounds,
         "matched_overrides": to_jsonable(matched_overrides()),
         "matched_notes": (
             "40x40 world, fixed random POIs (seed 7, uniform in [2,38]^2, value 1), "
@@ -237,9 +258,16 @@ def main(argv: list[str] | None = None) -> int:
     if not args.no_anchor:
         ensure_anchor_venv()
         for batch in (int(b) for b in args.batches.split(",")):
-            vmas = run_vmas(batch, args.steps, args.repeats, timeout)
-            ours = run_ours(matched_overrides(), batch, args.steps, args.repeats, timeout)
-            row = {"batch": batch, "spacemarl": ours, "vmas": vmas}
+            tries: dict[str, list[dict[str, Any]]] = {"spacemarl": [], "vmas": []}
+            for _ in range(args.rounds):  # alternate the sides; keep each side's best
+                tries["vmas"].append(_with_load(run_vmas(batch, args.steps, args.repeats, timeout)))
+                tries["spacemarl"].append(
+                    _with_load(
+                        run_ours(matched_overrides(), batch, args.steps, args.repeats, timeout)
+                    )
+                )
+            ours, vmas = best_of(tries["spacemarl"]), best_of(tries["vmas"])
+            row = {"batch": batch, "spacemarl": ours, "vmas": vmas, "tries": tries}
             report["anchor"].append(row)
             print(
                 f"  batch {batch}: spacemarl {format_rate(_rate(ours))}, "
@@ -251,7 +279,9 @@ def main(argv: list[str] | None = None) -> int:
         for batch in (int(b) for b in args.goal_batches.split(",")):
             steps = args.steps if batch <= 8192 else args.big_steps
             for reward in args.goal_rewards.split(","):
-                res = run_ours(goal_overrides(reward), batch, steps, args.repeats, timeout)
+                res = _with_load(
+                    run_ours(goal_overrides(reward), batch, steps, args.repeats, timeout)
+                )
                 report["goal"].append(
                     {"reward": reward, "batch": batch, "steps": steps, "result": res}
                 )
@@ -266,7 +296,8 @@ def main(argv: list[str] | None = None) -> int:
     if report["anchor"]:
         print(
             "\nrover (5 rovers, 7 POIs, coupling 2, G) vs VMAS discovery (5 agents, 7 targets, "
-            f"2 per target), {args.steps} steps, median of {args.repeats}:\n"
+            f"2 per target), {args.steps} steps, median of {args.repeats} rollouts, best of "
+            f"{args.rounds} alternating fresh-process tries per side:\n"
         )
         print(comparison_table(report["anchor"]))
     if report["goal"]:

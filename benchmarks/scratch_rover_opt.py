@@ -31,6 +31,9 @@ Proposed changes, cumulative (env = ``envs/rover``, core = ``core``):
 6. core ``MultiAgentEnv.step`` used batched: compute the vmapped reset only when some
    environment of the batch is done — ``lax.cond(any(done), reset-and-merge, identity)``
    outside the vmap (a ``step_batch`` helper); bit-identical to ``vmap(env.step)``.
+7. core ``sample_actions`` (not used by the benchmark protocol, which keeps the core's): one
+   draw of shape ``(n_agents, *shape)`` for a ``Box`` team instead of ``n_agents`` split keys
+   and draws. Changes the random stream (same distribution), so it is timed, not compared.
 """
 
 from __future__ import annotations
@@ -387,6 +390,17 @@ def step_batch(env: Any) -> Callable[..., Any]:
     return step
 
 
+def sample_actions_one_draw(env: Any, key: Array, ts: Any, params: Any) -> Array:
+    """(7) core: a ``Box`` team's actions in one draw (other spaces: ``sample_actions``)."""
+    from spacemarl.core.spaces import Box
+
+    spec = env.action_spec(params)
+    if isinstance(spec, Box) and np.isfinite(spec.low) and np.isfinite(spec.high):
+        shape = (env.num_agents, *spec.shape)
+        return jax.random.uniform(key, shape, spec.dtype, spec.low, spec.high)
+    return sample_actions(env, key, ts, params)
+
+
 VARIANTS: tuple[tuple[str, type[RoverEnv], bool], ...] = (
     ("orig", RoverEnv, False),
     ("+1 gated noise", Opt1, False),
@@ -431,12 +445,18 @@ def build(cls: type[RoverEnv], overrides: dict) -> tuple[RoverEnv, RoverParams]:
     return env, params
 
 
-def full_rollout(env: RoverEnv, batch: int, steps: int, lazy: bool = False) -> Callable:
-    """The benchmark's rollout (as ``spacemarl.bench.make_rollout``); ``lazy``: change 6."""
+def full_rollout(
+    env: RoverEnv, batch: int, steps: int, lazy: bool = False, one_draw: bool = False
+) -> Callable:
+    """The benchmark's rollout (as ``spacemarl.bench.make_rollout``).
+
+    ``lazy``: change 6 (lazy batched reset); ``one_draw``: change 7 (team actions in one draw).
+    """
     step = step_batch(env) if lazy else jax.vmap(env.step, in_axes=(0, 0, 0, None))
+    sampler = sample_actions_one_draw if one_draw else sample_actions
 
     def run(state: Any, ts: Any, key: Array, params: Any) -> Any:
-        act = jax.vmap(lambda k, t: sample_actions(env, k, t, params))
+        act = jax.vmap(lambda k, t: sampler(env, k, t, params))
 
         def body(carry: Any, k: Array) -> Any:
             state, ts = carry
@@ -643,6 +663,9 @@ def main(argv: list[str] | None = None) -> int:
             },
             "sample_actions (with split(k, B))": {
                 "core": lambda s, k, p: V(lambda kk: sample_actions(env0, kk, ts, p))(keys_of(k)),
+                "(7) one draw per team": lambda s, k, p: V(
+                    lambda kk: sample_actions_one_draw(env0, kk, ts, p)
+                )(keys_of(k)),
             },
             "step_env (no auto-reset)": {"orig": step_env(env0), "(1)-(4)": step_env(e4)},
             "env.step (auto-reset)": {"orig": step(env0), "(1)-(5)": step(e5)},
@@ -676,6 +699,11 @@ def main(argv: list[str] | None = None) -> int:
                     full_rollout(env, B, T, lazy),
                     (state, ts, jax.random.PRNGKey(5), prm),
                 )
+            env, prm = build(Opt5, ov)
+            cases["+7 one action draw per team (core)"] = (
+                full_rollout(env, B, T, lazy=True, one_draw=True),
+                (state, ts, jax.random.PRNGKey(5), prm),
+            )
             show(
                 f"full benchmark step (random actions + env.step), 10 rovers / 20 POIs, {reward}",
                 interleaved(cases, rounds),
@@ -696,6 +724,10 @@ def main(argv: list[str] | None = None) -> int:
                     full_rollout(env, batch, T, lazy),
                     (st, t0, jax.random.PRNGKey(5), prm),
                 )
+            cases["+7 one action draw per team (core)"] = (
+                full_rollout(env, batch, T, lazy=True, one_draw=True),
+                (st, t0, jax.random.PRNGKey(5), prm),
+            )
             show(
                 "matched setting (5 rovers, 7 POIs, coupling 2, G, r_obs 5)",
                 interleaved(cases, rounds),

@@ -320,8 +320,9 @@ class RoverEnv(MultiAgentEnv[RoverState, RoverParams]):
 
     def _poi_geometry(self, state: RoverState, params: RoverParams) -> tuple[Array, Array]:
         """Squared rover–POI distances ``(M, N)`` and metric δ ``(M, N)``."""
-        diff = state.poi_positions[:, None, :] - state.positions[None, :, :]
-        d2 = jnp.sum(diff * diff, axis=-1)
+        dx = state.poi_positions[:, None, 0] - state.positions[None, :, 0]
+        dy = state.poi_positions[:, None, 1] - state.positions[None, :, 1]
+        d2 = dx * dx + dy * dy
         return d2, metric_distance(d2, params.delta_min, self.distance_metric)
 
     def _step_values(self, state: RoverState, params: RoverParams) -> tuple[Array, Array]:
@@ -356,41 +357,45 @@ class RoverEnv(MultiAgentEnv[RoverState, RoverParams]):
 
     @staticmethod
     def _rover_d2(positions: Array) -> Array:
-        diff = positions[:, None, :] - positions[None, :, :]
-        return jnp.sum(diff * diff, axis=-1)
+        dx = positions[:, None, 0] - positions[None, :, 0]
+        dy = positions[:, None, 1] - positions[None, :, 1]
+        return dx * dx + dy * dy
 
     def sense(self, state: RoverState, params: RoverParams) -> Array:
         """Noise-free sensor readings ``(N, 2 · n_sectors)``: rover then POI density per sector."""
-        pos, heading = state.positions, state.headings
-        cos, sin = jnp.cos(heading)[:, None], jnp.sin(heading)[:, None]
+        px, py = state.positions[:, 0], state.positions[:, 1]
+        cos, sin = jnp.cos(state.headings)[:, None], jnp.sin(state.headings)[:, None]
 
-        def body_frame(delta_xy: Array) -> tuple[Array, Array]:
-            # delta_xy: (N, K, 2) displacement from rover i to entity k
-            x_b = cos * delta_xy[..., 0] + sin * delta_xy[..., 1]
-            y_b = -sin * delta_xy[..., 0] + cos * delta_xy[..., 1]
-            return x_b, y_b
+        def relative(ex: Array, ey: Array) -> tuple[Array, Array, Array]:
+            # entity k seen from rover i: squared distance and body-frame coordinates (N, K)
+            dx = ex[None, :] - px[:, None]
+            dy = ey[None, :] - py[:, None]
+            return dx * dx + dy * dy, cos * dx + sin * dy, -sin * dx + cos * dy
 
-        rover_delta = pos[None, :, :] - pos[:, None, :]  # (N, N, 2)
-        rd2 = jnp.sum(rover_delta * rover_delta, axis=-1)
+        rd2, rx, ry = relative(px, py)
         others = (~jnp.eye(self.num_agents, dtype=bool)) & state.alive[None, :]
         rover_weight = jnp.where(
             others & (rd2 <= jnp.square(params.communication_radius)),
             1.0 / metric_distance(rd2, params.delta_min, self.distance_metric),
             0.0,
         )
-        poi_delta = state.poi_positions[None, :, :] - pos[:, None, :]  # (N, M, 2)
-        pd2 = jnp.sum(poi_delta * poi_delta, axis=-1)
+        pd2, qx, qy = relative(state.poi_positions[:, 0], state.poi_positions[:, 1])
         poi_weight = jnp.where(
             pd2 <= jnp.square(params.poi_sensing_radius),
             state.poi_values[None, :]
             / metric_distance(pd2, params.delta_min, self.distance_metric),
             0.0,
         )
-        rover_sectors = self.sectors(*body_frame(rover_delta))  # (N, N, S)
-        poi_sectors = self.sectors(*body_frame(poi_delta))  # (N, M, S)
-        rover_reading = jnp.einsum("nk,nks->ns", rover_weight, rover_sectors)
-        poi_reading = jnp.einsum("nk,nks->ns", poi_weight, poi_sectors)
-        return jnp.concatenate([rover_reading, poi_reading], axis=-1)
+
+        def per_sector(weight: Array, x_b: Array, y_b: Array) -> Array:
+            if self.n_sectors != 4:
+                return jnp.einsum("nk,nks->ns", weight, self.sectors(x_b, y_b))
+            # sign-test masks summed by one variadic reduce (no one-hot contraction)
+            return sum_where_reduce(weight, sector_masks(x_b, y_b))
+
+        return jnp.concatenate(
+            [per_sector(rover_weight, rx, ry), per_sector(poi_weight, qx, qy)], axis=-1
+        )
 
     def sectors(self, x_b: Array, y_b: Array) -> Array:
         """One-hot sector membership ``(…, n_sectors)`` of body-frame points (none at the origin).
@@ -400,15 +405,7 @@ class RoverEnv(MultiAgentEnv[RoverState, RoverParams]):
         turn counter-clockwise from the heading into equal angles.
         """
         if self.n_sectors == 4:
-            return jnp.stack(
-                [
-                    (x_b > 0) & (y_b >= 0),
-                    (x_b <= 0) & (y_b > 0),
-                    (x_b < 0) & (y_b <= 0),
-                    (x_b >= 0) & (y_b < 0),
-                ],
-                axis=-1,
-            ).astype(jnp.float32)
+            return jnp.stack(sector_masks(x_b, y_b), axis=-1).astype(jnp.float32)
         angle = jnp.mod(jnp.arctan2(y_b, x_b), 2 * jnp.pi)
         index = jnp.minimum(jnp.floor(angle / (2 * jnp.pi / self.n_sectors)), self.n_sectors - 1)
         at_origin = (x_b == 0) & (y_b == 0)
@@ -417,10 +414,16 @@ class RoverEnv(MultiAgentEnv[RoverState, RoverParams]):
 
     def _observe(self, key: Array, state: RoverState, params: RoverParams) -> Array:
         reading = self.sense(state, params)
-        key_drop, key_noise = jax.random.split(key)
-        keep = jax.random.uniform(key_drop, reading.shape) >= params.sensor_dropout
-        noise = params.observation_noise * jax.random.normal(key_noise, reading.shape)
-        reading = jnp.maximum(jnp.where(keep, reading + noise, 0.0), 0.0)
+
+        def corrupt(reading: Array) -> Array:
+            key_drop, key_noise = jax.random.split(key)
+            keep = jax.random.uniform(key_drop, reading.shape) >= params.sensor_dropout
+            noise = params.observation_noise * jax.random.normal(key_noise, reading.shape)
+            return jnp.maximum(jnp.where(keep, reading + noise, 0.0), 0.0)
+
+        # draw the fault noise only when a fault is on (identical readings otherwise)
+        noisy = (params.sensor_dropout > 0) | (params.observation_noise > 0)
+        reading = jax.lax.cond(noisy, corrupt, lambda r: r, reading)
         return jnp.where(state.alive[:, None], reading, 0.0).astype(jnp.float32)
 
     # -- central critic input --------------------------------------------------------------
@@ -492,3 +495,21 @@ class RoverEnv(MultiAgentEnv[RoverState, RoverParams]):
         from spacemarl.envs.rover.render import render_frame
 
         return render_frame(self, params, [state])
+
+
+def sector_masks(xb: Array, yb: Array) -> tuple[Array, Array, Array, Array]:
+    """SPEC's four body-frame sectors (front-left, back-left, back-right, front-right)."""
+    return ((xb > 0) & (yb >= 0), (xb <= 0) & (yb > 0), (xb < 0) & (yb <= 0), (xb >= 0) & (yb < 0))
+
+
+def sum_where_reduce(weights: Array, masks: tuple[Array, ...]) -> Array:
+    """``stack([sum(where(m, weights, 0), -1) for m in masks], -1)`` as ONE variadic reduce."""
+    zero = jnp.zeros((), weights.dtype)
+    terms = tuple(jnp.where(m, weights, zero) for m in masks)
+    out = jax.lax.reduce(
+        terms,
+        (zero,) * len(terms),
+        lambda a, b: tuple(x + y for x, y in zip(a, b, strict=True)),
+        (weights.ndim - 1,),
+    )
+    return jnp.stack(out, axis=-1)

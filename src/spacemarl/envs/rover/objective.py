@@ -25,6 +25,31 @@ def metric_distance(squared_norm: Array, delta_min: Array | float, metric: str) 
     return jnp.maximum(jnp.sqrt(squared_norm), delta_min)
 
 
+def smallest_sorted_reduce(masked: Array, width: int) -> Array:
+    """The ``width`` smallest entries of each row of ``masked (…, N)``, ascending, with ties.
+
+    One variadic ``lax.reduce`` over the last axis whose carry is the ``width`` smallest so far
+    as a sorted tuple; two sorted tuples merge by ``c_j = min_i max(a_{i-1}, b_{j-i})`` (with
+    ``a_{-1} = -inf``), an associative and commutative combine. Equal to
+    ``-lax.top_k(-masked, width)[0]``, ties and ``inf`` entries included.
+    """
+    inf = jnp.asarray(jnp.inf, masked.dtype)
+
+    def combine(a: tuple[Array, ...], b: tuple[Array, ...]) -> tuple[Array, ...]:
+        out = []
+        for j in range(width):
+            best = b[j]  # i = 0: max(a_{-1} = -inf, b_j)
+            for i in range(1, j + 2):
+                term = a[i - 1] if j - i < 0 else jnp.maximum(a[i - 1], b[j - i])
+                best = jnp.minimum(best, term)
+            out.append(best)
+        return tuple(out)
+
+    operands = (masked, *(jnp.full_like(masked, jnp.inf) for _ in range(width - 1)))
+    out = jax.lax.reduce(operands, (inf,) * width, combine, (masked.ndim - 1,))
+    return jnp.stack(out, axis=-1)
+
+
 def weighted_step_values(
     delta: Array, eligible: Array, poi_values: Array, weights: Array, coupling: int
 ) -> Array:
@@ -75,8 +100,8 @@ def closed_form_step_values(
     if coupling == 1:
         # the two smallest per POI: removing the best observer leaves the second best
         if n_rovers >= 2:
-            neg_top, _ = jax.lax.top_k(-masked, 2)
-            s1, s2 = -neg_top[:, 0], -neg_top[:, 1]
+            two = smallest_sorted_reduce(masked, 2)  # top_k lowers to a full sort on CPU
+            s1, s2 = two[:, 0], two[:, 1]
         else:
             s1, s2 = masked[:, 0], jnp.full(masked.shape[:1], jnp.inf)
         full = jnp.where(jnp.isfinite(s1), poi_values / jnp.where(jnp.isfinite(s1), s1, 1.0), 0.0)
@@ -87,8 +112,7 @@ def closed_form_step_values(
         return full, removed, alone
     k = coupling
     width = min(k + 1, n_rovers)
-    neg_top, _ = jax.lax.top_k(-masked, width)
-    smallest = -neg_top
+    smallest = smallest_sorted_reduce(masked, width)
     if width < k + 1:
         pad = jnp.full((*smallest.shape[:1], k + 1 - width), jnp.inf)
         smallest = jnp.concatenate([smallest, pad], axis=-1)
