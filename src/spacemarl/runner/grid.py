@@ -58,7 +58,7 @@ def resolve(fn: str) -> Callable[..., dict[str, Any]]:
     function = getattr(importlib.import_module(module_name), attr, None)
     if not callable(function):
         raise ValueError(f"Cell.fn = {fn!r}: {module_name} has no function {attr!r}")
-    return function  # type: ignore[no-any-return]
+    return function
 
 
 def result_path(out_dir: str | Path, key: str) -> Path:
