@@ -81,3 +81,43 @@ def test_heuristic_reaches_more_than_random_in_run_episode() -> None:
     for t in range(env.max_steps):
         state, ts = step(jax.random.PRNGKey(t), state, heuristic_policy(env, state, params), params)
     assert float(ts.info.objective) > 10.0  # most of the 12 small POIs and the big one
+
+
+def _reference_episode(env, params, policy, key):  # type: ignore[no-untyped-def]
+    """The literal rollout: ``env.step`` (with auto-reset) and masking after the end."""
+    key_reset, key_run = jax.random.split(key)
+    state, ts = env.reset(key_reset, params)
+    returns, length, done, objective = np.zeros(env.num_agents), 0, False, None
+    for k in jax.random.split(key_run, env.max_steps):
+        k_act, k_step = jax.random.split(k)
+        state, ts = env.step(k_step, state, policy(ts.obs, k_act), params)
+        if not done:
+            returns, length = returns + np.asarray(ts.reward), length + 1
+            objective = float(ts.info.objective)
+        done = done or bool(ts.done)
+    return returns, length, objective
+
+
+def test_run_episode_plays_the_episode_env_step_plays() -> None:
+    """Skipping the auto-reset changes nothing: same keys, same episode, stochastic faults on."""
+    env, params = spacemarl.make(
+        "rover-v0",
+        "random",
+        reward="difference",
+        max_steps=8,
+        failure_prob=0.5,
+        sensor_dropout=0.3,
+        observation_noise=0.2,
+    )
+
+    def policy(obs: jax.Array, key: jax.Array) -> jax.Array:
+        return jax.random.uniform(key, (env.num_agents, 2)) + 0.01 * obs[:, :2]
+
+    key = jax.random.PRNGKey(3)
+    result = jax.jit(lambda k: run_episode(env, params, policy, k))(key)
+    returns, length, objective = _reference_episode(env, params, policy, key)
+    assert int(result.length) == length == 8
+    np.testing.assert_allclose(np.asarray(result.returns), returns, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(float(result.info.objective), objective, rtol=1e-6)
+    _, steps = record_episode(env, params, policy, key)
+    np.testing.assert_allclose(float(steps.info.objective[-1]), objective, rtol=1e-6)

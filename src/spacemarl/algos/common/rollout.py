@@ -35,8 +35,9 @@ def run_episode(
 ) -> EpisodeResult:
     """Play one episode of at most ``env.max_steps`` steps with ``policy``.
 
-    The scan always runs ``max_steps`` steps; rewards after the episode's end (an early
-    termination followed by auto-reset) are masked out, and ``info`` is the ending step's.
+    The scan runs ``max_steps`` steps of ``step_env`` with the keys ``env.step`` would use (so
+    the episode is the one ``env.step`` plays), without computing the auto-reset nobody reads;
+    rewards after an early termination are masked out, and ``info`` is the ending step's.
     """
     key_reset, key_run = jax.random.split(key)
     state, ts = env.reset(key_reset, params)
@@ -46,14 +47,15 @@ def run_episode(
         state, ts, returns, length, done, info = carry
         k_act, k_step = jax.random.split(k)
         actions = policy(ts.obs, k_act)
-        state, ts_next = env.step(k_step, state, actions, params)
+        state, ts_next = env.step_env(step_key(k_step), state, actions, params)
         live = ~done
         returns = returns + jnp.where(live, ts_next.reward, 0.0)
         length = length + live.astype(jnp.int32)
         info = jax.tree_util.tree_map(
             lambda new, old: jnp.where(live, new, old), ts_next.info, info
         )
-        return (state, ts_next, returns, length, done | ts_next.done, info), None
+        ended = ts_next.terminated | (state.time >= env.max_steps)
+        return (state, ts_next, returns, length, done | ended, info), None
 
     carry = (state, ts, zeros, jnp.int32(0), jnp.asarray(False), ts.info)
     (_, _, returns, length, _, info), _ = jax.lax.scan(
@@ -62,13 +64,19 @@ def run_episode(
     return EpisodeResult(returns=returns, length=length, info=info)
 
 
+def step_key(key: Array) -> Array:
+    """The key ``MultiAgentEnv.step`` hands to ``step_env`` when called with ``key``."""
+    return jax.random.split(key)[0]
+
+
 def record_episode(
     env: MultiAgentEnv[Any, Any], params: Any, policy: TeamPolicy, key: Array
 ) -> tuple[Any, Any]:
     """States ``(max_steps + 1, …)`` and time steps ``(max_steps, …)`` of one episode.
 
-    Uses ``step_env`` (no auto-reset), so the last states are those of the ending episode;
-    steps after an early termination repeat the environment's own continuation.
+    Uses ``step_env`` (no auto-reset) with the keys of :func:`run_episode`, so it records the
+    episode that function scores, and the last states are those of the ending episode; steps
+    after an early termination repeat the environment's own continuation.
     """
     key_reset, key_run = jax.random.split(key)
     state, ts = env.reset(key_reset, params)
@@ -76,7 +84,7 @@ def record_episode(
     def body(carry: Any, k: Array) -> tuple[Any, Any]:
         state, ts = carry
         k_act, k_step = jax.random.split(k)
-        state, ts = env.step_env(k_step, state, policy(ts.obs, k_act), params)
+        state, ts = env.step_env(step_key(k_step), state, policy(ts.obs, k_act), params)
         return (state, ts), (state, ts)
 
     _, (states, steps) = jax.lax.scan(body, (state, ts), jax.random.split(key_run, env.max_steps))

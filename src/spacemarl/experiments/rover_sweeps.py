@@ -1,0 +1,287 @@
+"""The sweeps of ``rover-rewards``: communication radius (seed Fig. 11) and team size.
+
+Radius sweep: G, P, D and D(PO) trained at communication radii r_c from very small to full
+observability; r_c restricts only the rover sensors and D(PO)'s set of rovers (SPEC ROVER
+DETAILS), POIs stay visible. The document's Fig. 11: D stays high as r_c shrinks; G loses
+performance at moderate radii and recovers a little at very small ones; P is flat.
+
+Team-size sweep: G, P and D with more and more rovers on the same layout; the papers behind
+seed 000 report D's advantage over G growing with the number of rovers ("up to 400 %").
+
+Every point is one runner cell (:func:`spacemarl.experiments.cells.training_cell`); cells with
+the same spec share one key, so the full-observability cells of the main comparison are not
+trained twice.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from spacemarl.analysis import plots
+from spacemarl.analysis.report import format_ci, markdown_table, paired_claim, write_csv
+from spacemarl.analysis.stats import bootstrap_ci, iqm
+from spacemarl.credit.structures import SHORT_NAMES
+from spacemarl.experiments.cells import training_cell
+from spacemarl.experiments.training import TrainSpec
+from spacemarl.runner import Cell
+
+RADIUS_REWARDS: tuple[str, ...] = ("global", "local", "difference", "difference_po")
+TEAM_REWARDS: tuple[str, ...] = ("global", "local", "difference")
+SpecFor = Callable[[str, str, dict[str, Any]], TrainSpec]
+
+
+def cell_key(preset: str, reward: str, overrides: Mapping[str, Any]) -> str:
+    """``<preset>-<reward>[-rc=<r>][-n=<rovers>]``: one key per distinct training spec."""
+    key = f"{preset}-{reward}"
+    if "communication_radius" in overrides:
+        key += f"-rc={overrides['communication_radius']:g}"
+    if "n_rovers" in overrides:
+        key += f"-n={overrides['n_rovers']}"
+    return key
+
+
+def radius_overrides(radius: float) -> dict[str, Any]:
+    """The overrides of one radius; r_c = ∞ is the preset's default (no override)."""
+    return {} if math.isinf(radius) else {"communication_radius": float(radius)}
+
+
+def sweep_cells(
+    spec_for: SpecFor,
+    radius_preset: str,
+    radii: Sequence[float],
+    team_preset: str,
+    team_sizes: Sequence[int],
+) -> list[Cell]:
+    """Every cell of both sweeps (radius × reward, team size × reward), keys unique."""
+    cells: dict[str, Cell] = {}
+    points = [
+        (radius_preset, reward, radius_overrides(r)) for r in radii for reward in RADIUS_REWARDS
+    ]
+    points += [
+        (team_preset, reward, {"n_rovers": n}) for n in team_sizes for reward in TEAM_REWARDS
+    ]
+    for preset, reward, overrides in points:
+        key = cell_key(preset, reward, overrides)
+        cells.setdefault(key, training_cell(key, spec_for(preset, reward, overrides)))
+    return list(cells.values())
+
+
+def _finals(
+    results: Mapping[str, dict[str, Any]],
+    preset: str,
+    rewards: Sequence[str],
+    overrides: Sequence[dict[str, Any]],
+) -> dict[str, np.ndarray]:
+    """reward -> ``(n_points, n_seeds)`` final G."""
+    return {
+        reward: np.array([results[cell_key(preset, reward, o)]["final"] for o in overrides])
+        for reward in rewards
+    }
+
+
+def analyse_radius(
+    results: Mapping[str, dict[str, Any]],
+    preset: str,
+    radii: Sequence[float],
+    run_dir: Path,
+) -> tuple[dict[str, Path], list[dict[str, Any]], list[str]]:
+    """Figure, claims rows and report lines of the radius sweep.
+
+    The claims, each paired by seed (the same seeds train every cell):
+    D > G at every finite radius; G loses performance from r_c = ∞ to the middle radius of the
+    sweep; G recovers from the middle radius to the smallest; P is flat (the interval of
+    P(∞) − P(smallest) contains 0); D is robust (its drop from ∞ to the smallest radius is
+    smaller than G's drop from ∞ to the middle radius).
+    """
+    radii = sorted(radii)
+    finals = _finals(results, preset, RADIUS_REWARDS, [radius_overrides(r) for r in radii])
+    finite = [r for r in radii if not math.isinf(r)]
+    shown = np.array([r if not math.isinf(r) else 2.0 * max(finite, default=1.0) for r in radii])
+    figure = plots.sweep_plot(
+        shown,
+        {SHORT_NAMES[r]: f for r, f in finals.items()},
+        run_dir / "figures" / f"final_G_vs_radius_{preset}.png",
+        title=f"{preset}: final G vs communication radius (rightmost point: r_c = ∞)",
+        xlabel="communication radius r_c",
+        ylabel="system objective G",
+        log_x=True,
+    )
+    write_csv(
+        run_dir / "results" / f"radius_sweep_{preset}.csv",
+        ["preset", "communication_radius", "reward", "seed", "final_G"],
+        (
+            [preset, f"{r:g}", reward, seed, float(v)]
+            for reward, table in finals.items()
+            for r, row in zip(radii, table, strict=True)
+            for seed, v in enumerate(row)
+        ),
+    )
+    g, p, d = finals["global"], finals["local"], finals["difference"]
+    i_inf, i_small, i_mid = len(radii) - 1, 0, (len(radii) - 1) // 2
+    claims = [
+        paired_claim(
+            d[i],
+            g[i],
+            claim=f"D > G at r_c = {radii[i]:g}",
+            document="D stays above T(G) under restricted communication (Fig. 11)",
+            preset=preset,
+        )
+        for i in range(len(radii))
+        if not math.isinf(radii[i])
+    ]
+    if len(radii) >= 3 and math.isinf(radii[-1]):
+        mid, small = f"{radii[i_mid]:g}", f"{radii[i_small]:g}"
+        claims += [
+            paired_claim(
+                g[i_inf],
+                g[i_mid],
+                claim=f"G(∞) > G({mid})",
+                document="T(G) loses performance as the radius shrinks (Fig. 11)",
+                preset=preset,
+            ),
+            paired_claim(
+                g[i_small],
+                g[i_mid],
+                claim=f"G({small}) > G({mid})",
+                document="T(G) recovers slightly at very small radii (Fig. 11)",
+                preset=preset,
+            ),
+            paired_claim(
+                g[i_inf] - g[i_mid],
+                d[i_inf] - d[i_small],
+                claim=f"G's drop ∞→{mid} > D's drop ∞→{small}",
+                document="D is robust to a reduced communication radius (Fig. 11)",
+                preset=preset,
+            ),
+        ]
+        flat = paired_claim(
+            p[i_inf], p[i_small], claim=f"P(∞) = P({small})", document="P is flat (Fig. 11)"
+        )
+        flat["holds"] = bool(flat["ci_low"] <= 0.0 <= flat["ci_high"])
+        flat["preset"] = preset
+        claims.append(flat)
+    header = ["r_c", *(f"{SHORT_NAMES[r]} IQM [95 % CI]" for r in RADIUS_REWARDS)]
+    rows = []
+    for i, r in enumerate(radii):
+        cells = []
+        for reward in RADIUS_REWARDS:
+            low, high = bootstrap_ci(finals[reward][i])
+            cells.append(f"{iqm(finals[reward][i]):.2f} [{float(low):.2f}, {float(high):.2f}]")
+        rows.append([f"{r:g}", *cells])
+    lines = [f"## Communication-radius sweep (`{preset}`)", "", *markdown_table(header, rows), ""]
+    return {f"final G vs radius, {preset}": figure}, claims, lines
+
+
+def analyse_team(
+    results: Mapping[str, dict[str, Any]],
+    preset: str,
+    team_sizes: Sequence[int],
+    run_dir: Path,
+    seed: int = 0,
+) -> tuple[dict[str, Path], list[dict[str, Any]], list[str]]:
+    """Figure, claims rows and report lines of the team-size sweep.
+
+    Claims: D > G at every team size (paired by seed), and D's relative advantage over G grows
+    from the smallest to the largest team — a bootstrap (seeds resampled independently within
+    each size) of ``(D/G − 1)(largest) − (D/G − 1)(smallest)`` of the means, above 0.
+    """
+    sizes = sorted(team_sizes)
+    finals = _finals(results, preset, TEAM_REWARDS, [{"n_rovers": n} for n in sizes])
+    figure = plots.sweep_plot(
+        np.array(sizes, np.float64),
+        {SHORT_NAMES[r]: f for r, f in finals.items()},
+        run_dir / "figures" / f"final_G_vs_team_size_{preset}.png",
+        title=f"{preset}: final G vs number of rovers",
+        xlabel="rovers",
+        ylabel="system objective G",
+        log_x=True,
+    )
+    write_csv(
+        run_dir / "results" / f"team_sweep_{preset}.csv",
+        ["preset", "n_rovers", "reward", "seed", "final_G"],
+        (
+            [preset, n, reward, s, float(v)]
+            for reward, table in finals.items()
+            for n, row in zip(sizes, table, strict=True)
+            for s, v in enumerate(row)
+        ),
+    )
+    g, d = finals["global"], finals["difference"]
+    claims = [
+        paired_claim(
+            d[i],
+            g[i],
+            claim=f"D > G with {n} rovers",
+            document="D beats T(G) (up to 400 % with larger teams)",
+            preset=preset,
+        )
+        for i, n in enumerate(sizes)
+    ]
+    if len(sizes) >= 2:
+        growth, low, high = relative_gain_growth(d[0], g[0], d[-1], g[-1], seed=seed)
+        claims.append(
+            {
+                "preset": preset,
+                "claim": f"(D/G − 1) grows {sizes[0]} → {sizes[-1]} rovers",
+                "document": "D's advantage over G grows with the number of rovers",
+                "better_iqm": float(np.mean(d[-1]) / np.mean(g[-1]) - 1.0),
+                "worse_iqm": float(np.mean(d[0]) / np.mean(g[0]) - 1.0),
+                "mean_difference": growth,
+                "ci_low": low,
+                "ci_high": high,
+                "relative_improvement_pct": float("nan"),
+                "holds": bool(low > 0.0),
+                "n_seeds": int(g.shape[1]),
+            }
+        )
+    header = ["rovers", *(f"{SHORT_NAMES[r]} IQM" for r in TEAM_REWARDS), "D − G (mean, 95 % CI)"]
+    rows = []
+    for i, n in enumerate(sizes):
+        claim = claims[i]
+        diff = format_ci(claim["mean_difference"], claim["ci_low"], claim["ci_high"], 2)
+        rel = claim["relative_improvement_pct"]
+        rows.append(
+            [n, *(f"{iqm(finals[r][i]):.2f}" for r in TEAM_REWARDS), f"{diff} ({rel:+.0f} %)"]
+        )
+    lines = [f"## Team-size sweep (`{preset}`)", "", *markdown_table(header, rows), ""]
+    return {f"final G vs team size, {preset}": figure}, claims, lines
+
+
+def relative_gain_growth(
+    d_small: np.ndarray,
+    g_small: np.ndarray,
+    d_large: np.ndarray,
+    g_large: np.ndarray,
+    n_boot: int = 2000,
+    seed: int = 0,
+) -> tuple[float, float, float]:
+    """``(D/G − 1)`` of the means at the large size minus at the small size, with a 95 % CI.
+
+    Args:
+        d_small, g_small: ``(n_seeds,)`` final G of D and G at the small size (paired by seed).
+        d_large, g_large: the same at the large size.
+        n_boot: bootstrap resamples (seeds resampled within each size, pairs kept).
+        seed: NumPy generator seed.
+
+    Returns:
+        ``(estimate, low, high)``.
+    """
+    rng = np.random.default_rng(seed)
+
+    def gain(d: np.ndarray, g: np.ndarray, idx: np.ndarray) -> np.ndarray:
+        return np.mean(d[idx], axis=-1) / np.mean(g[idx], axis=-1) - 1.0
+
+    n_s, n_l = len(d_small), len(d_large)
+    idx_s = rng.integers(0, n_s, (n_boot, n_s))
+    idx_l = rng.integers(0, n_l, (n_boot, n_l))
+    dist = gain(d_large, g_large, idx_l) - gain(d_small, g_small, idx_s)
+    estimate = float(
+        gain(d_large, g_large, np.arange(n_l)) - gain(d_small, g_small, np.arange(n_s))
+    )
+    low, high = np.quantile(dist, [0.025, 0.975])
+    return estimate, float(low), float(high)
