@@ -130,6 +130,9 @@ def bench_ccea(
         repeats,
     )
 
+    def constant_policy(team: jax.Array) -> Callable[[jax.Array, jax.Array], jax.Array]:
+        return lambda obs, k: jnp.full((n, 2), 0.5) + 0.0 * team[:, :2]
+
     def rollouts(key: jax.Array, act: bool) -> jax.Array:
         """The generations' episodes in the learner's structure: a scan over generations of
         (seeds × population) episodes, then (seeds × evaluation) episodes."""
@@ -137,10 +140,7 @@ def bench_ccea(
         def play(k: jax.Array, count: int) -> jax.Array:
             k_team, k_ep = jax.random.split(k)
             teams = jax.random.normal(k_team, (count, n, algo.network.num_params))
-            if act:
-                policy = algo.team_policy
-            else:
-                policy = lambda t: lambda obs, kk: jnp.full((n, 2), 0.5) + 0.0 * t[:, :2]  # noqa: E731
+            policy = algo.team_policy if act else constant_policy
             return jax.vmap(lambda t, kk: run_episode(env, params, policy(t), kk).info.objective)(
                 teams, jax.random.split(k_ep, count)
             )
