@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
@@ -90,3 +91,48 @@ def output_to_action(output: Array, spec: Space, activation: str) -> Array:
             return spec.low + (spec.high - spec.low) * (output + 1.0) / 2.0
         return jnp.clip(output, spec.low, spec.high)
     raise TypeError(f"output_to_action: unsupported action spec {spec!r}")
+
+
+# -- gradient-trained networks (flax linen) ------------------------------------------------
+
+
+class MLP(nn.Module):
+    """Dense layers ``hidden_sizes`` with ``activation``, then a linear ``out_dim`` output.
+
+    Maps ``(…, in_dim)`` to ``(…, out_dim)``; used as the Q-network of DQN.
+    """
+
+    hidden_sizes: tuple[int, ...]
+    out_dim: int
+    activation: str = "relu"
+
+    @nn.compact
+    def __call__(self, x: Array) -> Array:
+        """``x (…, in_dim)`` → ``(…, out_dim)``."""
+        act = ACTIVATIONS[self.activation]
+        for width in self.hidden_sizes:
+            x = act(nn.Dense(width)(x))
+        return nn.Dense(self.out_dim)(x)
+
+
+class ActorCritic(nn.Module):
+    """A shared trunk that branches into a policy head (logits) and a value head.
+
+    The seed's A2C network (seed 001): trunk 1024 ReLU → 512 tanh, a softmax policy head (here
+    its logits; the softmax is taken by :class:`MaskedCategorical` after masking) and a linear
+    value head. The policy head starts small (orthogonal, gain 0.01) so that the first policy
+    is close to uniform over the allowed actions.
+    """
+
+    n_actions: int
+    trunk_sizes: tuple[int, ...] = (1024, 512)
+    trunk_activations: tuple[str, ...] = ("relu", "tanh")
+
+    @nn.compact
+    def __call__(self, x: Array) -> tuple[Array, Array]:
+        """``x (…, in_dim)`` → ``logits (…, n_actions)``, ``value (…)``."""
+        for width, name in zip(self.trunk_sizes, self.trunk_activations, strict=True):
+            x = ACTIVATIONS[name](nn.Dense(width)(x))
+        logits = nn.Dense(self.n_actions, kernel_init=nn.initializers.orthogonal(0.01))(x)
+        value = nn.Dense(1)(x)[..., 0]
+        return logits, value

@@ -1,0 +1,323 @@
+"""Synchronous advantage actor-critic (A2C) for any environment with discrete actions.
+
+``num_envs`` environments are stepped together for ``rollout_length`` steps; the advantages
+are generalised advantage estimates (λ = 1, the default, is the classic A2C return: rewards to
+the end of the rollout, bootstrapped from the critic; bootstrapping uses ``final_obs`` at a
+time-out and stops at a termination). One gradient step on the policy-gradient loss, the
+value loss and an entropy bonus follows each rollout. Sampling, log-probabilities, entropy and
+the greedy evaluation policy all respect the action mask.
+
+Network (seed 001): a shared trunk 1024 ReLU → 512 tanh branching into a softmax policy head
+and a value head; lr 3e-4, γ 0.99. One network per agent (independent learners) or, with
+``share_parameters``, one network for the team with a one-hot agent id.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import optax
+from flax import struct
+
+from spacemarl.algos.common.config import validate_config
+from spacemarl.algos.common.distributions import MaskedCategorical, forbidden_taken
+from spacemarl.algos.common.evaluation import MaskedPolicy
+from spacemarl.algos.common.networks import ActorCritic
+from spacemarl.algos.common.returns import gae
+from spacemarl.algos.common.team import TeamNetwork
+from spacemarl.algos.common.vec_env import EpisodeTracker, reset_envs, step_envs
+from spacemarl.core.env import MultiAgentEnv
+from spacemarl.core.params import param
+from spacemarl.core.spaces import Box, Discrete
+from spacemarl.core.types import TimeStep
+
+Array = jax.Array
+INF = math.inf
+
+
+@dataclass(frozen=True)
+class A2CConfig:
+    """Settings of A2C (network, lr and γ: seed 001; the rest: Mnih et al. 2016's A2C)."""
+
+    num_envs: int = param(16, "environments stepped in parallel", low=1, high=1_000_000)
+    rollout_length: int = param(5, "steps per environment between updates", low=1)
+    learning_rate: float = param(3e-4, "optimiser learning rate", low=0.0, low_open=True)
+    gamma: float = param(0.99, "discount factor", low=0.0, high=1.0)
+    gae_lambda: float = param(
+        1.0, "GAE λ (1: n-step returns to the rollout's end; 0: one-step TD)", low=0.0, high=1.0
+    )
+    entropy_coef: float = param(0.01, "weight of the entropy bonus", low=0.0)
+    value_coef: float = param(0.5, "weight of the value loss", low=0.0)
+    max_grad_norm: float = param(
+        0.5, "global gradient-norm clip (inf: none)", low=0.0, low_open=True
+    )
+    optimizer: str = param("adam", "optimiser", choices=("adam", "rmsprop"))
+    normalize_advantages: bool = param(False, "standardise advantages over the rollout")
+    trunk_sizes: tuple[int, ...] = param((1024, 512), "shared trunk widths", low=1)
+    trunk_activations: tuple[str, ...] = param(
+        ("relu", "tanh"), "activation of each trunk layer", choices=("relu", "tanh", "sigmoid")
+    )
+    share_parameters: bool = param(
+        False, "one network for all agents (else one per agent: independent learners)"
+    )
+    agent_ids: bool = param(True, "append a one-hot agent id to observations when sharing")
+
+    def __post_init__(self) -> None:
+        validate_config(self)
+        if len(self.trunk_sizes) != len(self.trunk_activations):
+            raise ValueError(
+                f"A2CConfig.trunk_activations = {self.trunk_activations!r} must have one entry "
+                f"per trunk layer ({len(self.trunk_sizes)})"
+            )
+
+
+@struct.dataclass
+class Rollout:
+    """What one rollout keeps, time first: leaves ``(rollout_length, num_envs, …)``.
+
+    Attributes:
+        obs: ``(T, E, N, obs_dim)`` observations acted on.
+        mask: ``(T, E, N, A) bool`` their action masks.
+        alive: ``(T, E, N) bool`` agents that acted.
+        actions: ``(T, E, N) int32``.
+        rewards: ``(T, E, N) float32``.
+        final_obs: ``(T, E, N, obs_dim)`` reached observations (for bootstrapping).
+        terminated, done: ``(T, E) bool``.
+    """
+
+    obs: Array
+    mask: Array
+    alive: Array
+    actions: Array
+    rewards: Array
+    final_obs: Array
+    terminated: Array
+    done: Array
+
+
+@struct.dataclass
+class A2CState:
+    """Training state of A2C (everything a resumed run needs).
+
+    Attributes:
+        params: actor-critic parameters; opt_state: optimiser state.
+        env_state, timestep: ``(num_envs, …)`` environments and their last time steps.
+        episodes: running episode statistics.
+        key: PRNG key; updates: ``() int32``; env_steps: ``() int32`` team transitions.
+        env_params: the environment's parameters.
+    """
+
+    params: Any
+    opt_state: Any
+    env_state: Any
+    timestep: TimeStep
+    episodes: EpisodeTracker
+    key: Array
+    updates: Array
+    env_steps: Array
+    env_params: Any
+
+
+@struct.dataclass
+class A2CMetrics:
+    """Per-update metrics (stacked ``(n_updates, …)`` by ``run``).
+
+    Attributes:
+        episode_return: ``(n_agents,)`` last finished training-episode return, mean over envs.
+        episode_length: ``()`` its length; episodes: ``() int32`` finished so far.
+        policy_loss, value_loss, entropy: ``()`` this update's loss terms (means over alive
+            agent-steps); grad_norm: ``()`` global gradient norm before clipping.
+        forbidden_actions: ``() int32`` masked actions taken while acting (always 0).
+    """
+
+    episode_return: Array
+    episode_length: Array
+    episodes: Array
+    policy_loss: Array
+    value_loss: Array
+    entropy: Array
+    grad_norm: Array
+    forbidden_actions: Array
+
+
+def global_norm(tree: Any) -> Array:
+    """``()`` Euclidean norm of all leaves of ``tree`` together."""
+    return jnp.sqrt(sum(jnp.sum(jnp.square(x)) for x in jax.tree_util.tree_leaves(tree)))
+
+
+class A2C:
+    """A2C under the algorithm contract: ``init``, ``run``, ``policy``.
+
+    Args:
+        env: any environment with a ``Discrete`` action spec and a flat ``Box`` observation.
+        config: :class:`A2CConfig`.
+    """
+
+    def __init__(self, env: MultiAgentEnv[Any, Any], config: A2CConfig | None = None) -> None:
+        self.env = env
+        self.config = config or A2CConfig()
+        params = env.default_params()
+        action_spec, obs_spec = env.action_spec(params), env.observation_spec(params)
+        if not isinstance(action_spec, Discrete):
+            raise TypeError(f"A2C needs a Discrete action spec, got {action_spec!r}")
+        if not isinstance(obs_spec, Box) or len(obs_spec.shape) != 1:
+            raise TypeError(f"A2C needs a flat Box observation, got {obs_spec!r}")
+        self.n_actions = action_spec.n
+        self.obs_dim = obs_spec.shape[0]
+        cfg = self.config
+        self.network = TeamNetwork(
+            ActorCritic(self.n_actions, tuple(cfg.trunk_sizes), tuple(cfg.trunk_activations)),
+            env.num_agents,
+            self.obs_dim,
+            cfg.share_parameters,
+            cfg.agent_ids and cfg.share_parameters,
+        )
+        base = (
+            optax.adam(cfg.learning_rate)
+            if cfg.optimizer == "adam"
+            else optax.rmsprop(cfg.learning_rate, decay=0.99, eps=1e-5)
+        )
+        chain = [optax.clip_by_global_norm(cfg.max_grad_norm)] if cfg.max_grad_norm < INF else []
+        self.optimizer = optax.chain(*chain, base)
+        self.run = jax.jit(self._run, static_argnums=1)
+
+    def memory_bytes(self, n_seeds: int = 1) -> int:
+        """Bytes of one rollout's storage for ``n_seeds`` runs (A2C keeps no replay)."""
+        n, d, a = self.env.num_agents, self.obs_dim, self.n_actions
+        per_step = n * (2 * d * 4 + a + 1 + 4 + 4) + 2
+        return per_step * self.config.rollout_length * self.config.num_envs * n_seeds
+
+    # -- contract ----------------------------------------------------------------------------
+    def init(self, key: Array, env_params: Any) -> A2CState:
+        """A fresh network and optimiser and ``num_envs`` reset environments."""
+        cfg = self.config
+        k_net, k_env, k_state = jax.random.split(key, 3)
+        params = self.network.init(k_net)
+        env_state, timestep = reset_envs(self.env, k_env, env_params, cfg.num_envs)
+        return A2CState(
+            params=params,
+            opt_state=self.optimizer.init(params),
+            env_state=env_state,
+            timestep=timestep,
+            episodes=EpisodeTracker.create(cfg.num_envs, self.env.num_agents),
+            key=k_state,
+            updates=jnp.int32(0),
+            env_steps=jnp.int32(0),
+            env_params=env_params,
+        )
+
+    def _run(self, state: A2CState, n_updates: int) -> tuple[A2CState, A2CMetrics]:
+        return jax.lax.scan(lambda s, _: self.update(s), state, None, length=n_updates)
+
+    def policy(self, state: A2CState) -> MaskedPolicy:
+        """Greedy masked policy ``(obs (N, obs_dim), key, mask (N, A) | None) -> (N,) int32``."""
+        params = state.params
+
+        def act(obs: Array, key: Array, mask: Array | None = None) -> Array:
+            del key
+            logits, _ = self.network.apply(params, obs)
+            return MaskedCategorical.create(logits, mask).greedy()
+
+        return act
+
+    def stochastic_policy(self, state: A2CState) -> MaskedPolicy:
+        """The sampling policy ``(obs, key, mask | None) -> (N,) int32`` that training follows."""
+        params = state.params
+
+        def act(obs: Array, key: Array, mask: Array | None = None) -> Array:
+            logits, _ = self.network.apply(params, obs)
+            return MaskedCategorical.create(logits, mask).sample(key)
+
+        return act
+
+    # -- pieces ------------------------------------------------------------------------------
+    def collect(self, state: A2CState) -> tuple[A2CState, Rollout]:
+        """Step every environment ``rollout_length`` times with the sampling policy."""
+
+        def body(s: A2CState, _: None) -> tuple[A2CState, Rollout]:
+            key, k_act, k_env = jax.random.split(s.key, 3)
+            ts = s.timestep
+            logits, _ = self.network.apply(s.params, ts.obs)
+            actions = MaskedCategorical.create(logits, ts.action_mask).sample(k_act)
+            env_state, nxt = step_envs(self.env, k_env, s.env_state, actions, s.env_params)
+            record = Rollout(
+                obs=ts.obs,
+                mask=ts.action_mask,
+                alive=ts.alive,
+                actions=actions,
+                rewards=nxt.reward,
+                final_obs=nxt.final_obs,
+                terminated=nxt.terminated,
+                done=nxt.done,
+            )
+            s = dataclasses.replace(
+                s,
+                env_state=env_state,
+                timestep=nxt,
+                episodes=s.episodes.update(nxt.reward, nxt.done),
+                key=key,
+                env_steps=s.env_steps + actions.shape[0],
+            )
+            return s, record
+
+        return jax.lax.scan(body, state, None, length=self.config.rollout_length)
+
+    def loss(self, params: Any, rollout: Rollout) -> tuple[Array, tuple[Array, Array, Array]]:
+        """Total loss ``policy + value_coef · value − entropy_coef · entropy`` and its terms.
+
+        Advantages and λ-returns are computed from the current critic and held constant.
+        """
+        cfg = self.config
+        logits, values = self.network.apply(params, rollout.obs)  # (T, E, N, A), (T, E, N)
+        _, next_values = self.network.apply(params, rollout.final_obs)
+        advantages, returns = gae(
+            rollout.rewards,
+            jax.lax.stop_gradient(values),
+            jax.lax.stop_gradient(next_values),
+            rollout.terminated,
+            rollout.done,
+            cfg.gamma,
+            cfg.gae_lambda,
+        )
+        weight = rollout.alive.astype(jnp.float32)
+        count = jnp.maximum(jnp.sum(weight), 1.0)
+        if cfg.normalize_advantages:
+            mean = jnp.sum(advantages * weight) / count
+            std = jnp.sqrt(jnp.sum(((advantages - mean) ** 2) * weight) / count)
+            advantages = (advantages - mean) / (std + 1e-8)
+        dist = MaskedCategorical.create(logits, rollout.mask)
+        log_prob = dist.log_prob(rollout.actions)
+        policy_loss = -jnp.sum(log_prob * advantages * weight) / count
+        value_loss = jnp.sum(((returns - values) ** 2) * weight) / count
+        entropy = jnp.sum(dist.entropy() * weight) / count
+        total = policy_loss + cfg.value_coef * value_loss - cfg.entropy_coef * entropy
+        return total, (policy_loss, value_loss, entropy)
+
+    def update(self, state: A2CState) -> tuple[A2CState, A2CMetrics]:
+        """One rollout and one gradient step."""
+        state, rollout = self.collect(state)
+        grads, (policy_loss, value_loss, entropy) = jax.grad(self.loss, has_aux=True)(
+            state.params, rollout
+        )
+        updates, opt_state = self.optimizer.update(grads, state.opt_state, state.params)
+        params = optax.apply_updates(state.params, updates)
+        bad = forbidden_taken(rollout.actions, rollout.mask, rollout.alive)
+        state = dataclasses.replace(
+            state, params=params, opt_state=opt_state, updates=state.updates + 1
+        )
+        metrics = A2CMetrics(
+            episode_return=state.episodes.mean_return(),
+            episode_length=state.episodes.mean_length(),
+            episodes=state.episodes.completed,
+            policy_loss=policy_loss,
+            value_loss=value_loss,
+            entropy=entropy,
+            grad_norm=global_norm(grads),
+            forbidden_actions=bad,
+        )
+        return state, metrics

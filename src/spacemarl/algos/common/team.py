@@ -1,0 +1,63 @@
+"""One network per agent or one shared network, behind a single ``init`` / ``apply``.
+
+With ``share_parameters`` every agent uses the same weights (optionally told apart by a one-hot
+agent id appended to its observation); without it each agent has its own weights, stacked on a
+leading ``n_agents`` axis and applied with ``vmap`` — independent learners.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+
+Array = jax.Array
+
+
+@dataclass(frozen=True)
+class TeamNetwork:
+    """A flax module applied to every agent's observation.
+
+    Attributes:
+        module: maps ``(…, input_dim)`` to any pytree of ``(…, *out)`` arrays.
+        num_agents: team size N.
+        obs_dim: one agent's observation width.
+        share_parameters: one set of weights for all agents (else one per agent).
+        agent_ids: append a one-hot agent id (N wide) to each observation.
+    """
+
+    module: nn.Module
+    num_agents: int
+    obs_dim: int
+    share_parameters: bool
+    agent_ids: bool
+
+    @property
+    def input_dim(self) -> int:
+        """Width the module sees: the observation plus the id if appended."""
+        return self.obs_dim + (self.num_agents if self.agent_ids else 0)
+
+    def init(self, key: Array) -> Any:
+        """Fresh parameters: one set, or ``n_agents`` sets stacked on a leading axis."""
+        dummy = jnp.zeros((self.input_dim,), jnp.float32)
+        if self.share_parameters:
+            return self.module.init(key, dummy)
+        keys = jax.random.split(key, self.num_agents)
+        return jax.vmap(self.module.init, in_axes=(0, None))(keys, dummy)
+
+    def apply(self, params: Any, obs: Array) -> Any:
+        """Outputs for ``obs (…, n_agents, obs_dim)``: every leaf is ``(…, n_agents, *out)``."""
+        x = obs
+        if self.agent_ids:
+            ids = jnp.broadcast_to(
+                jnp.eye(self.num_agents, dtype=obs.dtype), (*obs.shape[:-1], self.num_agents)
+            )
+            x = jnp.concatenate([obs, ids], axis=-1)
+        if self.share_parameters:
+            return self.module.apply(params, x)
+        agent_axis = x.ndim - 2
+        per_agent = jax.vmap(self.module.apply)(params, jnp.moveaxis(x, agent_axis, 0))
+        return jax.tree_util.tree_map(lambda o: jnp.moveaxis(o, 0, agent_axis), per_agent)

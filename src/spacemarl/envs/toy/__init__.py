@@ -1,0 +1,24 @@
+"""Tiny known-answer environments for testing learners: a bandit and a corridor."""
+
+from spacemarl.envs.toy.bandit import PRESETS as BANDIT_PRESETS
+from spacemarl.envs.toy.bandit import BanditEnv, BanditMetrics, BanditParams, make_bandit
+from spacemarl.envs.toy.corridor import PRESETS as CORRIDOR_PRESETS
+from spacemarl.envs.toy.corridor import (
+    CorridorEnv,
+    CorridorMetrics,
+    CorridorParams,
+    make_corridor,
+)
+
+__all__ = [
+    "BANDIT_PRESETS",
+    "CORRIDOR_PRESETS",
+    "BanditEnv",
+    "BanditMetrics",
+    "BanditParams",
+    "CorridorEnv",
+    "CorridorMetrics",
+    "CorridorParams",
+    "make_bandit",
+    "make_corridor",
+]
