@@ -149,7 +149,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
     from spacemarl.core.registry import make
 
     env, params = make(args.target, args.preset)
-    states = _scripted_episode(env, params, args.policy or "heuristic", args.seed)
+    states = _scripted_episode(env, params, args.policy or "heuristic", args.seed, args.steps)
     frames = [_frame(env, params, states, t) for t in range(len(states))]
     print(save_gif(frames, args.out or f"{env.name}_{args.policy or 'heuristic'}.gif"))
     return 0
@@ -163,8 +163,15 @@ def _frame(env: Any, params: Any, states: list[Any], t: int) -> np.ndarray:
     return np.asarray(env.render(states[t], params))
 
 
-def _scripted_episode(env: Any, params: Any, policy: str, seed: int) -> list[Any]:
-    from spacemarl.envs.rover.heuristics import heuristic_policy, random_policy
+def _scripted_episode(
+    env: Any, params: Any, policy: str, seed: int, steps: int | None = None
+) -> list[Any]:
+    import importlib
+
+    # each environment package keeps heuristic_policy(env, state, params), random_policy(env, key)
+    package = type(env).__module__.rpartition(".")[0]
+    policies = importlib.import_module(f"{package}.heuristics")
+    heuristic_policy, random_policy = policies.heuristic_policy, policies.random_policy
 
     if policy not in ("heuristic", "random"):
         raise SystemExit(
@@ -179,10 +186,12 @@ def _scripted_episode(env: Any, params: Any, policy: str, seed: int) -> list[Any
         )
     )
     states = [state]
-    for _ in range(env.max_steps):
+    for _ in range(env.max_steps if steps is None else min(steps, env.max_steps)):
         key, k_act, k_step = jax.random.split(key, 3)
-        state, _ = step(k_step, state, act(state, k_act), params)
+        state, ts = step(k_step, state, act(state, k_act), params)
         states.append(state)
+        if bool(ts.terminated | ts.truncated):  # an episode that ends early (e.g. eos-v0)
+            break
     return states
 
 
@@ -203,6 +212,29 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         print(
             f"  {row['claim']:<10} {row['mean_difference']:+.3f} "
             f"[{row['ci_low']:+.3f}, {row['ci_high']:+.3f}]  {status}"
+        )
+    return 0
+
+
+def _cmd_study(args: argparse.Namespace) -> int:
+    from spacemarl.experiments.study import run_study
+
+    outcome = run_study(
+        args.spec,
+        size=args.size,
+        out_root=args.out,
+        resume=args.resume,
+        backend=args.backend,
+        workers=args.workers,
+        address=args.address,
+        progress=not args.no_progress,
+        command=sys.argv,
+    )
+    print(f"report: {outcome.run_dir / 'report.md'}")
+    for row in outcome.summary:
+        print(
+            f"  {row['cell']:<40} G IQM {row['iqm']:.3f} "
+            f"[{row['ci_low']:.3f}, {row['ci_high']:.3f}] over {row['n']} seeds"
         )
     return 0
 
@@ -272,6 +304,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p_render.add_argument("--out", default=None, help="output GIF path")
     p_render.add_argument("--seed", type=int, default=0, help="episode seed (default: 0)")
+    p_render.add_argument(
+        "--steps", type=int, default=None, help="at most this many steps (default: the episode)"
+    )
     p_render.set_defaults(func=_cmd_render)
 
     p_rep = sub.add_parser("reproduce", help="run a reproduction and write its report folder")
@@ -286,6 +321,39 @@ def build_parser() -> argparse.ArgumentParser:
     p_rep.add_argument("--out", default="runs", help="output root (default: runs)")
     p_rep.add_argument("--no-progress", action="store_true", help="no progress bar")
     p_rep.set_defaults(func=_cmd_reproduce)
+
+    p_study = sub.add_parser(
+        "study", help="run a grid from a YAML or Python spec and write its report folder"
+    )
+    p_study.add_argument("spec", help="the study spec: SPEC.yaml or SPEC.py (defining STUDY)")
+    p_study.add_argument(
+        "--backend",
+        default="inprocess",
+        choices=("inprocess", "pool", "ray"),
+        help="where cells run: in this process, on spawned local workers, or as Ray tasks "
+        "(default: inprocess)",
+    )
+    p_study.add_argument(
+        "--workers", type=int, default=None, help="worker processes (default: the usable cores)"
+    )
+    p_study.add_argument(
+        "--address", default=None, help="Ray only: join this cluster (default: a local instance)"
+    )
+    p_study.add_argument("--out", default="runs", help="output root (default: runs)")
+    p_study.add_argument(
+        "--size",
+        default=None,
+        choices=("smoke", "quick", "medium", "full"),
+        help="run size from the spec's sizes (default: the settings as written)",
+    )
+    p_study.add_argument(
+        "--resume",
+        default=None,
+        metavar="RUN_DIR",
+        help="continue the study folder RUN_DIR: finished cells are skipped",
+    )
+    p_study.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p_study.set_defaults(func=_cmd_study)
 
     p_bench = sub.add_parser("bench", help="benchmarks")
     bench_sub = p_bench.add_subparsers(dest="bench_command", required=True)

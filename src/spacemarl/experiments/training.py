@@ -139,8 +139,9 @@ def train(
         last = finished >= spec.generations
         if ckpt is not None and (last or chunks_seen[0] % checkpoint_every == 0):
             merged = _concat(history)
-            save_pytree(ckpt, {"state": s, "metrics": merged, "done": np.int64(finished)})
+            # the spec first: a checkpoint that exists always has its spec beside it
             write_text_atomic(ckpt.with_suffix(".json"), json.dumps(spec.to_json(), indent=2))
+            save_pytree(ckpt, {"state": s, "metrics": merged, "done": np.int64(finished)})
 
     label = description or f"{spec.env_id} {spec.overrides.get('reward', '')}".strip()
     state, _ = run_chunked(

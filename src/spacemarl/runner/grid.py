@@ -20,7 +20,7 @@ from typing import Any
 
 from spacemarl.algos.common.checkpoint import write_text_atomic
 
-_KEY = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._=+-]*$")
+_KEY = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.=+,-]*$")
 RESULT_FORMAT = "spacemarl.cell-result/1"
 
 
@@ -35,7 +35,7 @@ class Cell:
     def __post_init__(self) -> None:
         if not _KEY.match(self.key):
             raise ValueError(
-                f"Cell.key = {self.key!r} is not allowed; expected letters, digits and ._=+- "
+                f"Cell.key = {self.key!r} is not allowed; expected letters, digits and _.=+,- "
                 "(a file name), starting with a letter or digit"
             )
         if self.fn.count(":") != 1:
@@ -89,6 +89,19 @@ def load_result(out_dir: str | Path, cell: Cell) -> dict[str, Any] | None:
     return result
 
 
+class CellError(RuntimeError):
+    """A cell failed: its function raised, or its worker died more often than allowed."""
+
+    def __init__(self, key: str, message: str) -> None:
+        super().__init__(f"cell {key!r}: {message}")
+        self.key = key
+
+
+def cell_from_json(data: Mapping[str, Any]) -> Cell:
+    """Inverse of :meth:`Cell.to_json` (how a cell travels to a worker process)."""
+    return Cell(key=data["key"], fn=data["fn"], kwargs=dict(data["kwargs"]))
+
+
 def execute_cell(out_dir: str | Path, cell: Cell) -> dict[str, Any]:
     """Run one cell in this process and store its result atomically; returns the result."""
     folder = cell_dir(out_dir, cell.key)
@@ -97,6 +110,18 @@ def execute_cell(out_dir: str | Path, cell: Cell) -> dict[str, Any]:
     payload = {"format": RESULT_FORMAT, "cell": cell.to_json(), "result": result}
     write_text_atomic(result_path(out_dir, cell.key), json.dumps(payload, indent=1))
     return result
+
+
+def execute_cell_once(out_dir: str | Path, cell: Cell) -> dict[str, Any]:
+    """:func:`execute_cell` unless the cell's result is already on disk (then that result).
+
+    Workers call this: an attempt that was killed after writing its result is not rerun, and a
+    retried cell never produces a second, different result file.
+    """
+    stored = load_result(out_dir, cell)
+    if stored is not None:
+        return stored
+    return execute_cell(out_dir, cell)
 
 
 def check_cells(cells: Sequence[Cell]) -> None:

@@ -20,7 +20,10 @@ def check_finite(metrics: Any, where: str) -> None:
         arr = np.asarray(leaf)
         if np.issubdtype(arr.dtype, np.floating) and not np.all(np.isfinite(arr)):
             name = jax.tree_util.keystr(path)
-            raise FloatingPointError(f"{where}: metric {name} became NaN or inf; run stopped")
+            raise FloatingPointError(
+                f"{where}: metric {name} became NaN or inf; run stopped (the state of this "
+                "chunk is dropped: the last checkpoint written is the last good one)"
+            )
 
 
 def run_chunked(
@@ -66,7 +69,10 @@ def run_chunked(
             n = min(chunk, total - done)
             state, metrics = run(state, n)
             metrics = jax.device_get(metrics)
-            check_finite(metrics, f"{description} after {done + n} updates")
+            # before on_chunk: a NaN chunk never overwrites the last good checkpoint
+            chunk_number = done // chunk + 1  # every chunk but the last is full
+            where = f"{description}: chunk {chunk_number} (updates {done + 1}–{done + n})"
+            check_finite(metrics, where)
             done += n
             collected.append(metrics)
             if on_chunk is not None:

@@ -1,0 +1,126 @@
+"""Pieces shared by report folders (``runs/<name>/<timestamp>/``): folders, CSV, Markdown, claims.
+
+A report folder holds ``config.json`` (settings + provenance), ``results/``, ``figures/`` and a
+``report.md`` that starts with the provenance block of :mod:`spacemarl.analysis.provenance`.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import time
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from spacemarl.algos.common.checkpoint import write_text_atomic
+from spacemarl.analysis.stats import bootstrap_ci, iqm, paired_difference, relative_improvement
+
+
+def new_run_dir(out_root: str | Path, name: str) -> Path:
+    """Create and return ``<out_root>/<name>/<timestamp>/`` (``-1``, ``-2`` … if taken)."""
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    run_dir = Path(out_root) / name / stamp
+    suffix = 1
+    while True:
+        try:
+            run_dir.mkdir(parents=True, exist_ok=False)
+            return run_dir
+        except FileExistsError:
+            run_dir = Path(out_root) / name / f"{stamp}-{suffix}"
+            suffix += 1
+
+
+def write_csv(path: str | Path, header: Sequence[str], rows: Iterable[Sequence[Any]]) -> Path:
+    """Write a CSV file atomically (floats with 6 decimals); returns its path."""
+    buffer = io.StringIO()
+    writer = csv.writer(buffer)
+    writer.writerow(header)
+    for row in rows:
+        writer.writerow([f"{v:.6f}" if isinstance(v, float) else v for v in row])
+    return write_text_atomic(path, buffer.getvalue())
+
+
+def format_ci(mean: float, low: float, high: float, digits: int = 3) -> str:
+    """``"+0.123 [+0.045, +0.201]"``: a signed estimate and its interval."""
+    return f"{mean:+.{digits}f} [{low:+.{digits}f}, {high:+.{digits}f}]"
+
+
+def iqm_summary(values: Any, seed: int = 0) -> dict[str, float | int]:
+    """IQM, its 95 % bootstrap interval, mean and count of ``values (n_seeds,)``."""
+    arr = np.asarray(values, dtype=np.float64)
+    low, high = bootstrap_ci(arr, seed=seed)
+    return {
+        "iqm": float(iqm(arr)),
+        "ci_low": float(low),
+        "ci_high": float(high),
+        "mean": float(np.mean(arr)),
+        "n": int(arr.shape[0]),
+    }
+
+
+def paired_claim(
+    better: Any,
+    worse: Any,
+    *,
+    claim: str,
+    document: str,
+    seed: int = 0,
+    preset: str | None = None,
+    kind: str | None = None,
+) -> dict[str, Any]:
+    """A claims-table row: "``better`` > ``worse``", paired by seed, with a bootstrap interval.
+
+    Args:
+        better, worse: ``(n_seeds,)`` results of the same seeds.
+        claim: the claim's short text (``"D > G"``).
+        document: what the document reports.
+        seed: seed of the bootstrap.
+        preset: added to the row when given.
+        kind: added to the row when given (what is compared, e.g. ``"final G"``).
+
+    Returns:
+        ``claim``, ``document``, ``better_iqm``, ``worse_iqm``, ``mean_difference``, ``ci_low``,
+        ``ci_high``, ``relative_improvement_pct``, ``holds`` (the interval lies above 0) and
+        ``n_seeds`` (+ ``preset``, ``kind``).
+    """
+    diff = paired_difference(better, worse, seed=seed)
+    row: dict[str, Any] = {}
+    if preset is not None:
+        row["preset"] = preset
+    if kind is not None:
+        row["kind"] = kind
+    row.update(
+        {
+            "claim": claim,
+            "document": document,
+            "better_iqm": float(iqm(np.asarray(better, dtype=np.float64))),
+            "worse_iqm": float(iqm(np.asarray(worse, dtype=np.float64))),
+            "mean_difference": diff.mean,
+            "ci_low": diff.low,
+            "ci_high": diff.high,
+            "relative_improvement_pct": relative_improvement(better, worse),
+            "holds": bool(diff.low > 0),
+            "n_seeds": diff.n,
+        }
+    )
+    return row
+
+
+def markdown_table(header: Sequence[str], rows: Iterable[Sequence[Any]]) -> list[str]:
+    """Lines of a Markdown table (floats with 3 decimals)."""
+    lines = ["| " + " | ".join(header) + " |", "| " + " | ".join("---" for _ in header) + " |"]
+    for row in rows:
+        cells = [f"{v:.3f}" if isinstance(v, float) else str(v) for v in row]
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
+def figures_markdown(figures: Mapping[str, Path], run_dir: Path) -> list[str]:
+    """Markdown image links to ``figures`` (title -> PNG), relative to ``run_dir``."""
+    lines: list[str] = []
+    for title, path in figures.items():
+        lines += [f"![{title}]({Path(path).relative_to(run_dir).as_posix()})", ""]
+    return lines
