@@ -208,17 +208,19 @@ def format_report(episodes: dict[str, Any], ccea: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m spacemarl.bench_ccea``: run both benchmarks, print, save JSON."""
-    parser = argparse.ArgumentParser(prog="spacemarl bench ccea", description=__doc__)
-    parser.add_argument("--preset", default="paper-fig4")
-    parser.add_argument("--population", type=int, default=20)
-    parser.add_argument("--seeds", type=int, default=8)
-    parser.add_argument("--generations", type=int, default=10)
-    parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--batches", default="1,1024,8192")
-    parser.add_argument("--results", default="benchmarks/results")
-    args = parser.parse_args(argv)
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``spacemarl bench ccea`` (and ``python -m spacemarl.bench_ccea``)."""
+    parser.add_argument("--preset", default="paper-fig4", help="rover preset of the CCEA run")
+    parser.add_argument("--population", type=int, default=20, help="networks per rover")
+    parser.add_argument("--seeds", type=int, default=8, help="CCEA runs vmapped")
+    parser.add_argument("--generations", type=int, default=10, help="generations per timing")
+    parser.add_argument("--repeats", type=int, default=3, help="timed repeats (median)")
+    parser.add_argument("--batches", default="1,1024,8192", help="episode batch sizes")
+    parser.add_argument("--results", default="benchmarks/results", help="JSON output folder")
+
+
+def run_from_args(args: argparse.Namespace) -> int:
+    """Run both benchmarks with parsed options, print the table, save the JSON."""
     batches = tuple(int(b) for b in args.batches.split(","))
     episodes = bench_episodes(batches, repeats=max(args.repeats, 3))
     ccea = bench_ccea(args.preset, args.population, args.seeds, args.generations, args.repeats)
@@ -226,6 +228,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     result = {"kind": "spacemarl.bench_learner", "episodes": episodes, "ccea": ccea}
     print(f"saved: {save_result(result, args.results, name='bench_ccea')}")
     return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m spacemarl.bench_ccea``."""
+    parser = argparse.ArgumentParser(prog="spacemarl bench ccea", description=__doc__)
+    add_arguments(parser)
+    return run_from_args(parser.parse_args(argv))
 
 
 if __name__ == "__main__":

@@ -367,6 +367,13 @@ def build_parser() -> argparse.ArgumentParser:
     p_benv.add_argument("--repeats", type=int, default=3, help="timed repeats (default: 3)")
     p_benv.add_argument("--results", default="benchmarks/results", help="JSON output folder")
     p_benv.set_defaults(func=_cmd_bench)
+    from spacemarl import bench_ccea
+
+    p_bccea = bench_sub.add_parser(
+        "ccea", help="rover episodes/s vs the lab code; CCEA generations/s and time split"
+    )
+    bench_ccea.add_arguments(p_bccea)
+    p_bccea.set_defaults(func=bench_ccea.run_from_args)
     return parser
 
 
