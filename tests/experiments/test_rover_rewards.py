@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from spacemarl.experiments import REPRODUCTIONS, rover_rewards
-from spacemarl.experiments.training import evaluate_teams, load_policies
+from spacemarl.experiments.training import evaluate_teams, find_policies, load_policies
 
 
 @pytest.fixture(scope="module")
@@ -31,8 +31,14 @@ def test_smoke_run_writes_the_report_folder(smoke_run: rover_rewards.Outcome) ->
         "figures/learning_curves_paper-fig4.png",
         "figures/final_G_random.png",
         "figures/best_team.gif",
-        "policies/paper-fig4-difference.msgpack",
-        "policies/random-global.json",
+        "figures/final_G_vs_radius_paper-fig4.png",
+        "figures/final_G_vs_team_size_random.png",
+        "results/radius_sweep_paper-fig4.csv",
+        "results/team_sweep_random.csv",
+        "results/paper-fig4-difference_po-rc=2.json",
+        "results/random-local-n=2.json",
+        "cells/paper-fig4-difference/policies/paper-fig4-difference.msgpack",
+        "cells/random-global/policies/random-global.json",
     ):
         assert (run_dir / name).stat().st_size > 0, name
     report = (run_dir / "report.md").read_text()
@@ -44,12 +50,33 @@ def test_smoke_run_writes_the_report_folder(smoke_run: rover_rewards.Outcome) ->
     assert len(rows) == len(rover_rewards.REWARDS) * size.seeds * size.generations
     claims = json.loads((run_dir / "results" / "claims.json").read_text())
     assert [(c["preset"], c["claim"]) for c in claims] == [
-        (p, c) for p in size.presets for c in ("D > G", "G > P", "D > P")
+        *((p, c) for p in size.presets for c in ("D > G", "G > P", "D > P")),
+        ("paper-fig4", "D > G at r_c = 2"),
+        ("random", "D > G with 2 rovers"),
+        ("random", "D > G with 8 rovers"),
+        ("random", "(D/G − 1) grows 2 → 8 rovers"),
     ]
+    # the 8-rover point of the team sweep is the main `random` cell, trained once
+    assert not (run_dir / "results" / "random-global-n=8.json").exists()
+    assert len(list((run_dir / "results").glob("*-*.json"))) == 6 + 5 + 3
+    assert "## Communication-radius sweep" in report and "## Team-size sweep" in report
+
+
+def test_rerun_into_the_same_folder_skips_finished_cells(
+    smoke_run: rover_rewards.Outcome,
+) -> None:
+    from spacemarl.runner import run_grid
+
+    size = rover_rewards.SIZES["smoke"]
+    results = run_grid(rover_rewards.grid(size), smoke_run.run_dir, progress=False)
+    for reward, finals in smoke_run.finals["random"].items():
+        np.testing.assert_array_equal(results[f"random-{reward}"]["final"], finals)
 
 
 def test_saved_policies_reload_to_the_reported_values(smoke_run: rover_rewards.Outcome) -> None:
-    loaded = load_policies(smoke_run.run_dir / "policies" / "random-difference.json")
+    path = smoke_run.run_dir / "cells" / "random-difference" / "policies" / "random-difference.json"
+    assert path in find_policies(smoke_run.run_dir)
+    loaded = load_policies(path)
     finals = evaluate_teams(loaded.algo, loaded.params, loaded.teams)
     np.testing.assert_allclose(finals, smoke_run.finals["random"]["difference"], rtol=1e-5)
 

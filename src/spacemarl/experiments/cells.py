@@ -3,7 +3,8 @@
 ``training_cell(key, spec)`` makes the :class:`~spacemarl.runner.Cell`; the runner calls
 :func:`train_cell` (in-process, in a spawned pool worker or as a Ray task), which trains the
 spec's seeds vmapped, evaluates every champion team on the learner's fixed evaluation keys and
-saves the policies under the cell's folder, returning plain JSON.
+saves the policies as ``policies/<key>.{msgpack,json}`` under the cell's folder, returning
+plain JSON.
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ def train_cell(cell_dir: Path, spec: dict[str, Any], progress: bool = False) -> 
     train_spec = TrainSpec.from_json(spec)
     result = train(train_spec, progress=progress)
     final = evaluate_teams(result.algo, result.params, result.champion_teams())
-    policy = save_policies(cell_dir, "team", result)
+    policy = save_policies(cell_dir, Path(cell_dir).name, result)
     return {
         "final": _floats(final),
         "champion": _floats(result.metrics.champion_objective),

@@ -12,8 +12,6 @@ congestion in which a local reward misleads).
 
 from __future__ import annotations
 
-import csv
-import io
 import json
 import time
 from dataclasses import asdict, dataclass, field
@@ -26,17 +24,14 @@ from spacemarl.algos.ccea import CCEAConfig
 from spacemarl.algos.common.checkpoint import write_text_atomic
 from spacemarl.analysis import plots
 from spacemarl.analysis.provenance import provenance, provenance_markdown
-from spacemarl.analysis.stats import bootstrap_ci, iqm, paired_difference, relative_improvement
+from spacemarl.analysis.report import new_run_dir, paired_claim, write_csv
+from spacemarl.analysis.stats import bootstrap_ci, iqm
 from spacemarl.credit.structures import SHORT_NAMES
 from spacemarl.envs.rover.render import render_episode
-from spacemarl.experiments.training import (
-    TrainResult,
-    TrainSpec,
-    evaluate_teams,
-    record_team,
-    save_policies,
-    train,
-)
+from spacemarl.experiments.cells import training_cell
+from spacemarl.experiments.rover_sweeps import analyse_radius, analyse_team, cell_key, sweep_cells
+from spacemarl.experiments.training import TrainSpec, load_policies, record_team
+from spacemarl.runner import Cell, run_grid
 
 NAME = "rover-rewards"
 REWARDS: tuple[str, ...] = ("global", "local", "difference")
@@ -58,13 +53,42 @@ class Size:
     eval_episodes: int
     presets: tuple[str, ...] = ("paper-fig4", "random")
     overrides: dict[str, Any] = field(default_factory=dict)
+    radii: tuple[float, ...] = ()  # communication radii of the sweep (inf: full observability)
+    radius_preset: str = "paper-fig4"
+    team_sizes: tuple[int, ...] = ()  # rovers per team of the team-size sweep
+    team_preset: str = "random"
 
 
+INF = float("inf")
 SIZES: dict[str, Size] = {
-    "smoke": Size(seeds=2, population=6, generations=4, chunk=2, eval_episodes=2),
+    "smoke": Size(
+        seeds=2,
+        population=6,
+        generations=4,
+        chunk=2,
+        eval_episodes=2,
+        radii=(2.0, INF),
+        team_sizes=(2, 8),
+    ),
     "quick": Size(seeds=8, population=20, generations=150, chunk=25, eval_episodes=4),
-    "medium": Size(seeds=10, population=40, generations=600, chunk=50, eval_episodes=8),
-    "full": Size(seeds=30, population=50, generations=3000, chunk=100, eval_episodes=16),
+    "medium": Size(
+        seeds=10,
+        population=20,
+        generations=150,
+        chunk=25,
+        eval_episodes=4,
+        radii=(1.0, 4.0, INF),
+        team_sizes=(4, 8, 16),
+    ),
+    "full": Size(
+        seeds=30,
+        population=50,
+        generations=3000,
+        chunk=100,
+        eval_episodes=16,
+        radii=(0.5, 1.0, 2.0, 4.0, 8.0, 16.0, INF),
+        team_sizes=(4, 8, 16, 32),
+    ),
 }
 
 
@@ -78,56 +102,56 @@ class Outcome:
     claims: list[dict[str, Any]]  # one row per preset and claim
 
 
+def spec_for(size: Size, preset: str, reward: str, overrides: dict[str, Any]) -> TrainSpec:
+    """The training cell of ``reward`` on ``preset`` with ``overrides``; same seeds and keys."""
+    return TrainSpec(
+        env_id="rover-v0",
+        preset=preset,
+        overrides={**size.overrides, **overrides, "reward": reward},
+        config=CCEAConfig(population_size=size.population, eval_episodes=size.eval_episodes),
+        seeds=size.seeds,
+        generations=size.generations,
+        chunk=size.chunk,
+        seed=0,
+    )
+
+
 def specs_for(size: Size, preset: str) -> dict[str, TrainSpec]:
-    """The training cell of every reward on ``preset``; the same seeds and evaluation keys."""
-    config = CCEAConfig(population_size=size.population, eval_episodes=size.eval_episodes)
-    return {
-        reward: TrainSpec(
-            env_id="rover-v0",
-            preset=preset,
-            overrides={**size.overrides, "reward": reward},
-            config=config,
-            seeds=size.seeds,
-            generations=size.generations,
-            chunk=size.chunk,
-            seed=0,
-        )
-        for reward in REWARDS
+    """The full-observability cell of every reward on ``preset``."""
+    return {reward: spec_for(size, preset, reward, {}) for reward in REWARDS}
+
+
+def grid(size: Size) -> list[Cell]:
+    """Every cell of a run: the main comparison, then the sweeps; no spec trained twice."""
+    cells = {
+        cell_key(preset, reward, {}): training_cell(cell_key(preset, reward, {}), spec)
+        for preset in size.presets
+        for reward, spec in specs_for(size, preset).items()
     }
+    for cell in sweep_cells(
+        lambda preset, reward, o: spec_for(size, preset, reward, o),
+        size.radius_preset,
+        size.radii,
+        size.team_preset,
+        size.team_sizes,
+    ):
+        cells.setdefault(cell.key, cell)
+    return list(cells.values())
 
 
 def claims_table(finals: dict[str, np.ndarray], preset: str, seed: int = 0) -> list[dict[str, Any]]:
     """The document's claims against what was measured on ``preset`` (paired by seed)."""
-    rows = []
-    for better, worse, document in CLAIMS:
-        diff = paired_difference(finals[better], finals[worse], seed=seed)
-        rows.append(
-            {
-                "preset": preset,
-                "claim": f"{SHORT_NAMES[better]} > {SHORT_NAMES[worse]}",
-                "document": document,
-                "better_iqm": float(iqm(finals[better])),
-                "worse_iqm": float(iqm(finals[worse])),
-                "mean_difference": diff.mean,
-                "ci_low": diff.low,
-                "ci_high": diff.high,
-                "relative_improvement_pct": relative_improvement(finals[better], finals[worse]),
-                "holds": bool(diff.low > 0),
-                "n_seeds": diff.n,
-            }
+    return [
+        paired_claim(
+            finals[better],
+            finals[worse],
+            claim=f"{SHORT_NAMES[better]} > {SHORT_NAMES[worse]}",
+            document=document,
+            seed=seed,
+            preset=preset,
         )
-    return rows
-
-
-def _new_run_dir(out_root: str | Path) -> Path:
-    stamp = time.strftime("%Y%m%d-%H%M%S")
-    run_dir = Path(out_root) / NAME / stamp
-    suffix = 1
-    while run_dir.exists():
-        run_dir = Path(out_root) / NAME / f"{stamp}-{suffix}"
-        suffix += 1
-    (run_dir / "results").mkdir(parents=True)
-    return run_dir
+        for better, worse, document in CLAIMS
+    ]
 
 
 def run(
@@ -137,59 +161,74 @@ def run(
     progress: bool = True,
     command: list[str] | None = None,
     gif: bool = True,
+    backend: str = "inprocess",
+    workers: int | None = None,
 ) -> Outcome:
-    """Run the reproduction at ``size_name`` and write ``<out_root>/rover-rewards/<timestamp>/``."""
+    """Run the reproduction at ``size_name`` and write ``<out_root>/rover-rewards/<timestamp>/``.
+
+    Every cell goes through :func:`spacemarl.runner.run_grid` on ``backend`` (``inprocess``,
+    ``pool`` or ``ray``); its result lands in ``results/<key>.json`` and its policies under
+    ``cells/<key>/policies/``.
+    """
     if size_name not in SIZES:
         raise ValueError(
             f"{NAME}: size = {size_name!r} is not allowed; expected one of {tuple(SIZES)}"
         )
     size = SIZES[size_name]
-    run_dir = _new_run_dir(out_root)
+    run_dir = new_run_dir(out_root, NAME)
     info = provenance(command)
-    cells = {preset: specs_for(size, preset) for preset in size.presets}
+    cells = grid(size)
     config = {
         "name": NAME,
         "size": size_name,
         "settings": asdict(size),
-        "cells": {p: {r: s.to_json() for r, s in specs.items()} for p, specs in cells.items()},
+        "cells": [cell.to_json() for cell in cells],
         "provenance": info,
     }
     write_text_atomic(run_dir / "config.json", json.dumps(config, indent=2))
+
+    started = time.perf_counter()
+    results = run_grid(cells, run_dir, backend=backend, workers=workers, progress=progress)
+    elapsed = time.perf_counter() - started
 
     finals: dict[str, dict[str, np.ndarray]] = {}
     curves: dict[str, dict[str, np.ndarray]] = {}
     figures: dict[str, Path] = {}
     claims: list[dict[str, Any]] = []
-    best: tuple[float, TrainResult | None, int] = (-np.inf, None, 0)
-    started = time.perf_counter()
-    for preset, specs in cells.items():
-        finals[preset], curves[preset] = {}, {}
-        mean_team: dict[str, np.ndarray] = {}
-        for reward, spec in specs.items():
-            label = f"{NAME} {preset} {SHORT_NAMES[reward]}"
-            result = train(spec, progress=progress, description=label)
-            curves[preset][reward] = np.asarray(result.metrics.champion_objective)
-            mean_team[reward] = np.asarray(result.metrics.mean_objective)
-            final = evaluate_teams(result.algo, result.params, result.champion_teams())
-            finals[preset][reward] = final
-            save_policies(run_dir, f"{preset}-{reward}", result)
-            if float(final.max()) > best[0]:
-                best = (float(final.max()), result, int(np.argmax(final)))
+    for preset in size.presets:
+        keys = {reward: cell_key(preset, reward, {}) for reward in REWARDS}
+        finals[preset] = {r: np.asarray(results[k]["final"]) for r, k in keys.items()}
+        curves[preset] = {r: np.asarray(results[k]["champion"]) for r, k in keys.items()}
+        mean_team = {r: np.asarray(results[k]["mean_team"]) for r, k in keys.items()}
         _write_results(run_dir, preset, finals[preset], curves[preset], mean_team)
         figures.update(_figures(run_dir, preset, finals[preset], curves[preset], size))
         claims += claims_table(finals[preset], preset)
-    elapsed = time.perf_counter() - started
+    sweep_lines: list[str] = []
+    if size.radii:
+        figs, rows, lines = analyse_radius(results, size.radius_preset, size.radii, run_dir)
+        figures.update(figs)
+        claims += rows
+        sweep_lines += lines
+    if size.team_sizes:
+        figs, rows, lines = analyse_team(results, size.team_preset, size.team_sizes, run_dir)
+        figures.update(figs)
+        claims += rows
+        sweep_lines += lines
 
-    _, best_result, best_seed = best
-    if gif and best_result is not None:
-        team = best_result.champion_teams()[best_seed]
-        states = record_team(best_result.algo, best_result.params, team)
+    if gif:
+        best = max(
+            (c.key for c in cells),
+            key=lambda k: (max(results[k]["final"]), k),
+        )
+        loaded = load_policies(run_dir / "cells" / best / results[best]["policies"])
+        seed = int(np.argmax(results[best]["final"]))
+        states = record_team(loaded.algo, loaded.params, loaded.teams[seed])
         path = run_dir / "figures" / "best_team.gif"
-        figures["best team"] = Path(
-            render_episode(best_result.env, best_result.params, states, str(path))
+        figures[f"best team ({best}, seed {seed})"] = Path(
+            render_episode(loaded.env, loaded.params, states, str(path))
         )
     write_text_atomic(run_dir / "results" / "claims.json", json.dumps(claims, indent=2))
-    report = _report(info, size_name, size, finals, claims, figures, run_dir, elapsed)
+    report = _report(info, size_name, size, finals, claims, figures, run_dir, elapsed, sweep_lines)
     write_text_atomic(run_dir / "report.md", report)
     return Outcome(run_dir, finals, curves, claims)
 
@@ -201,22 +240,25 @@ def _write_results(
     curves: dict[str, np.ndarray],
     mean_team: dict[str, np.ndarray],
 ) -> None:
-    final_csv = io.StringIO()
-    writer = csv.writer(final_csv)
-    writer.writerow(["preset", "reward", "seed", "final_G"])
-    for reward, values in finals.items():
-        for seed, value in enumerate(values):
-            writer.writerow([preset, reward, seed, f"{value:.6f}"])
-    write_text_atomic(run_dir / "results" / f"final_{preset}.csv", final_csv.getvalue())
-    curves_csv = io.StringIO()
-    writer = csv.writer(curves_csv)
-    writer.writerow(["preset", "reward", "seed", "generation", "champion_G", "mean_team_G"])
-    for reward, curve in curves.items():
-        for seed in range(curve.shape[0]):
-            for gen in range(curve.shape[1]):
-                champion, team = curve[seed, gen], mean_team[reward][seed, gen]
-                writer.writerow([preset, reward, seed, gen + 1, f"{champion:.6f}", f"{team:.6f}"])
-    write_text_atomic(run_dir / "results" / f"curves_{preset}.csv", curves_csv.getvalue())
+    write_csv(
+        run_dir / "results" / f"final_{preset}.csv",
+        ["preset", "reward", "seed", "final_G"],
+        (
+            [preset, r, seed, float(v)]
+            for r, values in finals.items()
+            for seed, v in enumerate(values)
+        ),
+    )
+    write_csv(
+        run_dir / "results" / f"curves_{preset}.csv",
+        ["preset", "reward", "seed", "generation", "champion_G", "mean_team_G"],
+        (
+            [preset, r, seed, gen + 1, float(curve[seed, gen]), float(mean_team[r][seed, gen])]
+            for r, curve in curves.items()
+            for seed in range(curve.shape[0])
+            for gen in range(curve.shape[1])
+        ),
+    )
 
 
 def _figures(
@@ -256,6 +298,7 @@ def _report(
     figures: dict[str, Path],
     run_dir: Path,
     elapsed: float,
+    sweep_lines: list[str],
 ) -> str:
     presets = ", ".join(f"`{p}`" for p in size.presets)
     lines = [f"# {NAME} — CCEA with G, P and D on the rover domain ({size_name})", ""]
@@ -301,9 +344,11 @@ def _report(
     lines += [
         "",
         "A claim holds when the 95 % bootstrap interval of the seed-paired difference "
-        "lies above 0. The papers behind seed 000 report D beating G by up to 400 % with larger "
-        "teams and restricted communication; this run's relative figures are in the table.",
+        'lies above 0 (for "P(∞) = P(r)": when it contains 0). The papers behind seed 000 '
+        "report D beating G by up to 400 % with larger teams and restricted communication; "
+        "this run's relative figures are in the table.",
         "",
+        *sweep_lines,
         "## Figures",
         "",
     ]
@@ -314,7 +359,8 @@ def _report(
         "",
         "- `config.json` — settings of every cell and the provenance",
         "- `results/final_<preset>.csv`, `results/curves_<preset>.csv`, `results/claims.json`",
-        "- `policies/<preset>-<reward>.msgpack` + `.json` — the champion teams of every seed "
+        "- `results/<cell>.json` — every cell's result (the runner skips finished cells)",
+        "- `cells/<cell>/policies/<cell>.msgpack` + `.json` — the champion teams of every seed "
         "(`spacemarl eval`, `spacemarl render`)",
         "",
     ]

@@ -26,6 +26,7 @@ from spacemarl.analysis import plots
 from spacemarl.analysis.report import format_ci, markdown_table, paired_claim, write_csv
 from spacemarl.analysis.stats import bootstrap_ci, iqm
 from spacemarl.credit.structures import SHORT_NAMES
+from spacemarl.envs.rover.presets import preset_settings
 from spacemarl.experiments.cells import training_cell
 from spacemarl.experiments.training import TrainSpec
 from spacemarl.runner import Cell
@@ -43,6 +44,11 @@ def cell_key(preset: str, reward: str, overrides: Mapping[str, Any]) -> str:
     if "n_rovers" in overrides:
         key += f"-n={overrides['n_rovers']}"
     return key
+
+
+def team_overrides(preset: str, n_rovers: int) -> dict[str, Any]:
+    """The overrides of one team size; the preset's own size is the preset (no override)."""
+    return {} if n_rovers == preset_settings(preset)[0]["n_rovers"] else {"n_rovers": n_rovers}
 
 
 def radius_overrides(radius: float) -> dict[str, Any]:
@@ -63,7 +69,9 @@ def sweep_cells(
         (radius_preset, reward, radius_overrides(r)) for r in radii for reward in RADIUS_REWARDS
     ]
     points += [
-        (team_preset, reward, {"n_rovers": n}) for n in team_sizes for reward in TEAM_REWARDS
+        (team_preset, reward, team_overrides(team_preset, n))
+        for n in team_sizes
+        for reward in TEAM_REWARDS
     ]
     for preset, reward, overrides in points:
         key = cell_key(preset, reward, overrides)
@@ -191,7 +199,7 @@ def analyse_team(
     each size) of ``(D/G − 1)(largest) − (D/G − 1)(smallest)`` of the means, above 0.
     """
     sizes = sorted(team_sizes)
-    finals = _finals(results, preset, TEAM_REWARDS, [{"n_rovers": n} for n in sizes])
+    finals = _finals(results, preset, TEAM_REWARDS, [team_overrides(preset, n) for n in sizes])
     figure = plots.sweep_plot(
         np.array(sizes, np.float64),
         {SHORT_NAMES[r]: f for r, f in finals.items()},

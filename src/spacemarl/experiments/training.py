@@ -223,8 +223,10 @@ def load_policies(json_path: str | Path) -> LoadedPolicies:
 
 
 def find_policies(run_dir: str | Path) -> list[Path]:
-    """Every policy description ``policies/*.json`` in a run folder (sorted)."""
-    found = sorted(Path(run_dir).glob("policies/*.json"))
+    """Every policy description in a run folder: ``policies/*.json`` and, for runs made by the
+    runner, ``cells/*/policies/*.json`` (sorted)."""
+    base = Path(run_dir)
+    found = sorted([*base.glob("policies/*.json"), *base.glob("cells/*/policies/*.json")])
     if not found:
         raise FileNotFoundError(f"{run_dir}: no policies/*.json — is this a spacemarl run folder?")
     return found
