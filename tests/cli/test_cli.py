@@ -115,3 +115,12 @@ def test_set_passes_environment_settings_and_rejects_unknown_ones(
     assert main([*base, "--set", "observation_radius=-1"]) == 2
     err = capsys.readouterr().err
     assert "observation_radius" in err and "-1" in err
+
+
+def test_reproduce_rejects_an_unknown_backend_before_running(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    args = ["reproduce", "rover-rewards", "--size", "smoke", "--out", str(tmp_path)]
+    assert main([*args, "--backend", "threads"]) == 2
+    assert "backend = 'threads'" in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())

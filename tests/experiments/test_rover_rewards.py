@@ -85,6 +85,8 @@ def test_registry_lists_the_reproduction() -> None:
     assert REPRODUCTIONS["rover-rewards"] is rover_rewards
     with pytest.raises(ValueError, match="size"):
         rover_rewards.run("huge", "/nonexistent")
+    with pytest.raises(ValueError, match="backend = 'threads'"):
+        rover_rewards.run("smoke", "/nonexistent", backend="threads")
 
 
 @pytest.mark.claim

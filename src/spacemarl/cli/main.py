@@ -203,8 +203,16 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
             f"reproduce: unknown reproduction {args.name!r}; available: {sorted(REPRODUCTIONS)}"
         )
     size = "quick" if args.quick else args.size
-    outcome = REPRODUCTIONS[args.name].run(
-        size, args.out, progress=not args.no_progress, command=sys.argv
+    module = REPRODUCTIONS[args.name]
+    placement: dict[str, Any] = {}
+    if args.backend != "inprocess" or args.workers is not None:
+        import inspect
+
+        if "backend" not in inspect.signature(module.run).parameters:
+            raise SystemExit(f"reproduce: {args.name} runs in-process only (no --backend)")
+        placement = {"backend": args.backend, "workers": args.workers}
+    outcome = module.run(
+        size, args.out, progress=not args.no_progress, command=sys.argv, **placement
     )
     print(f"report: {outcome.run_dir / 'report.md'}")
     for row in outcome.claims:
@@ -320,6 +328,12 @@ def build_parser() -> argparse.ArgumentParser:
     p_rep.add_argument("--quick", action="store_true", help="same as --size quick")
     p_rep.add_argument("--out", default="runs", help="output root (default: runs)")
     p_rep.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p_rep.add_argument(
+        "--backend",
+        default="inprocess",
+        help="where grid cells run: inprocess (default), pool or ray (reproductions on the runner)",
+    )
+    p_rep.add_argument("--workers", type=int, default=None, help="pool / Ray workers")
     p_rep.set_defaults(func=_cmd_reproduce)
 
     p_study = sub.add_parser(

@@ -31,7 +31,7 @@ from spacemarl.envs.rover.render import render_episode
 from spacemarl.experiments.cells import training_cell
 from spacemarl.experiments.rover_sweeps import analyse_radius, analyse_team, cell_key, sweep_cells
 from spacemarl.experiments.training import TrainSpec, load_policies, record_team
-from spacemarl.runner import Cell, run_grid
+from spacemarl.runner import BACKENDS, Cell, run_grid
 
 NAME = "rover-rewards"
 REWARDS: tuple[str, ...] = ("global", "local", "difference")
@@ -174,6 +174,8 @@ def run(
         raise ValueError(
             f"{NAME}: size = {size_name!r} is not allowed; expected one of {tuple(SIZES)}"
         )
+    if backend not in BACKENDS:
+        raise ValueError(f"{NAME}: backend = {backend!r} is not allowed; expected {BACKENDS}")
     size = SIZES[size_name]
     run_dir = new_run_dir(out_root, NAME)
     info = provenance(command)
