@@ -166,7 +166,8 @@ def check_env(
         if done[t]:
             if times[t] != 0:
                 _fail(f"step {t}: the episode ended but state.time is {times[t]}, not 0")
-            if truncated[t] and expected_time != env.max_steps:
+            early = expected_time < env.max_steps and env.early_truncation
+            if truncated[t] and expected_time != env.max_steps and not early:
                 _fail(f"step {t}: truncated after {expected_time} steps, max_steps {env.max_steps}")
             expected_time = 0
         else:

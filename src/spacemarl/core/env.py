@@ -41,6 +41,10 @@ class MultiAgentEnv(ABC, Generic[State, Params]):
     num_agents: int
     max_steps: int
     name: str = "env"
+    # True for environments whose ``step_env`` may itself report ``truncated`` before
+    # ``max_steps`` (a state-dependent limit such as the EOS capture cap); ``check_env``
+    # accepts such early truncations only then.
+    early_truncation: bool = False
 
     # -- written by each environment -------------------------------------------------------
     @abstractmethod
@@ -79,6 +83,9 @@ class MultiAgentEnv(ABC, Generic[State, Params]):
     ) -> tuple[State, TimeStep]:
         """Advance one step and start a new episode when this one ends.
 
+        The episode is truncated at ``max_steps``, or earlier where ``step_env`` itself reports
+        ``truncated`` (environments with ``early_truncation``, e.g. a cap on captured images).
+
         Args:
             key: PRNG key for the transition and, if the episode ends, the reset.
             state: the current state.
@@ -93,7 +100,7 @@ class MultiAgentEnv(ABC, Generic[State, Params]):
         """
         key_step, key_reset = jax.random.split(key)
         next_state, ts = self.step_env(key_step, state, actions, params)
-        truncated = (next_state.time >= self.max_steps) & ~ts.terminated
+        truncated = (ts.truncated | (next_state.time >= self.max_steps)) & ~ts.terminated
         done = ts.terminated | truncated
         reset_state, reset_ts = self.reset_env(key_reset, params)
         merged_state = jax.tree_util.tree_map(

@@ -258,6 +258,7 @@ class EOSEnv(MultiAgentEnv[EOSState, EOSParams]):
     """
 
     name = "eos"
+    early_truncation = True  # the capture cap ends an episode as a truncation
     supports_render = True
 
     def __init__(
@@ -541,32 +542,6 @@ class EOSEnv(MultiAgentEnv[EOSState, EOSParams]):
             info=self._metrics(new_state, starved),
         )
         return new_state, ts
-
-    def step(
-        self, key: Array, state: EOSState, actions: Array, params: EOSParams
-    ) -> tuple[EOSState, TimeStep]:
-        """The base class's auto-resetting step, also ending the episode at the capture cap.
-
-        ``MultiAgentEnv.step`` truncates at ``max_steps`` only; the capture cap is a second,
-        state-dependent truncation that ``step_env`` reports in ``truncated``.
-        """
-        key_step, key_reset = jax.random.split(key)
-        next_state, ts = self.step_env(key_step, state, actions, params)
-        truncated = (ts.truncated | (next_state.time >= self.max_steps)) & ~ts.terminated
-        done = ts.terminated | truncated
-        reset_state, reset_ts = self.reset_env(key_reset, params)
-        merged_state = jax.tree_util.tree_map(
-            lambda r, s: jnp.where(done, r, s), reset_state, next_state
-        )
-        merged_ts = dataclasses.replace(
-            ts,
-            obs=jnp.where(done, reset_ts.obs, ts.obs),
-            final_obs=ts.obs,
-            truncated=truncated,
-            alive=jnp.where(done, reset_ts.alive, ts.alive),
-            action_mask=jnp.where(done, reset_ts.action_mask, ts.action_mask),
-        )
-        return merged_state, merged_ts
 
     def _refill(
         self,
