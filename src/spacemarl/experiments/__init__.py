@@ -2,8 +2,13 @@
 
 from types import ModuleType
 
-from spacemarl.experiments import rover_rewards
+from spacemarl.experiments import eos, rover_alignment, rover_coupling, rover_rewards
 
-REPRODUCTIONS: dict[str, ModuleType] = {rover_rewards.NAME: rover_rewards}
+REPRODUCTIONS: dict[str, ModuleType] = {
+    rover_rewards.NAME: rover_rewards,
+    rover_alignment.NAME: rover_alignment,
+    rover_coupling.NAME: rover_coupling,
+    eos.NAME: eos,
+}
 
 __all__ = ["REPRODUCTIONS"]
