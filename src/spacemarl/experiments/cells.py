@@ -25,8 +25,12 @@ def training_cell(key: str, spec: TrainSpec) -> Cell:
     return Cell(key, TRAIN_CELL, {"spec": spec.to_json()})
 
 
-def train_cell(cell_dir: Path, spec: dict[str, Any], progress: bool = False) -> dict[str, Any]:
+def train_cell(
+    cell_dir: Path, spec: dict[str, Any], progress: bool = False, name: str | None = None
+) -> dict[str, Any]:
     """Train ``spec`` (a :meth:`TrainSpec.to_json` dict), evaluate, save policies.
+
+    The policies are ``policies/<name>.{msgpack,json}`` (``name`` defaults to the cell key).
 
     Returns ``final`` (seeds,) — the champion team's G on the fixed evaluation episodes —,
     ``champion`` and ``mean_team`` (seeds, generations) — the training curves — and the
@@ -35,7 +39,7 @@ def train_cell(cell_dir: Path, spec: dict[str, Any], progress: bool = False) -> 
     train_spec = TrainSpec.from_json(spec)
     result = train(train_spec, progress=progress)
     final = evaluate_teams(result.algo, result.params, result.champion_teams())
-    policy = save_policies(cell_dir, Path(cell_dir).name, result)
+    policy = save_policies(cell_dir, name or Path(cell_dir).name, result)
     return {
         "final": _floats(final),
         "champion": _floats(result.metrics.champion_objective),

@@ -35,7 +35,8 @@ from spacemarl.analysis.report import (
 )
 from spacemarl.analysis.stats import bootstrap_ci, iqm, paired_difference, running_average
 from spacemarl.credit.structures import SHORT_NAMES
-from spacemarl.experiments.training import TrainSpec, evaluate_teams, save_policies, train
+from spacemarl.experiments.cells import train_cell
+from spacemarl.experiments.training import TrainSpec
 from spacemarl.runner import Cell, cell_dir, run_grid
 
 NAME = "rover-coupling"
@@ -93,7 +94,8 @@ def ccea_cell(
 ) -> dict[str, Any]:
     """Runner cell: train CCEA on ``preset`` with ``reward``, every seed vmapped.
 
-    Writes ``policies/<preset>-<reward>.{json,msgpack}`` (the champion team of every seed) and
+    Trains through :func:`spacemarl.experiments.cells.train_cell`, which writes
+    ``policies/<preset>-<reward>.{json,msgpack}`` (the champion team of every seed); adds
     ``curves.npz`` (``champion_objective`` and ``mean_objective``, ``(seeds, generations)``)
     under ``cell_dir``.
 
@@ -113,20 +115,17 @@ def ccea_cell(
         seed=seed,
     )
     started = time.perf_counter()
-    result = train(spec, progress=False)
+    trained = train_cell(cell_dir, spec.to_json(), name=f"{preset}-{reward}")
     seconds = time.perf_counter() - started
-    final = evaluate_teams(result.algo, result.params, result.champion_teams())
-    name = f"{preset}-{reward}"
-    policy = save_policies(cell_dir, name, result)
     curves = cell_dir / "curves.npz"
     np.savez(
         curves,
-        champion_objective=np.asarray(result.metrics.champion_objective),
-        mean_objective=np.asarray(result.metrics.mean_objective),
+        champion_objective=np.asarray(trained["champion"]),
+        mean_objective=np.asarray(trained["mean_team"]),
     )
     return {
-        "final_G": [float(v) for v in final],
-        "policy": policy.relative_to(cell_dir).as_posix(),
+        "final_G": trained["final"],
+        "policy": trained["policies"],
         "curves": curves.name,
         "seconds": seconds,
     }

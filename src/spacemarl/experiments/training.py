@@ -223,13 +223,14 @@ def load_policies(json_path: str | Path) -> LoadedPolicies:
 
 
 def find_policies(run_dir: str | Path) -> list[Path]:
-    """Every policy description in a run folder: ``policies/*.json`` and, for runs made by the
-    runner, ``cells/*/policies/*.json`` (sorted)."""
+    """Every policy description in a run folder, each name once: ``policies/*.json``, then the
+    runner's ``cells/*/policies/*.json`` not already copied there (sorted)."""
     base = Path(run_dir)
-    found = sorted([*base.glob("policies/*.json"), *base.glob("cells/*/policies/*.json")])
+    found = {p.name: p for p in sorted(base.glob("cells/*/policies/*.json"))}
+    found.update({p.name: p for p in sorted(base.glob("policies/*.json"))})
     if not found:
         raise FileNotFoundError(f"{run_dir}: no policies/*.json — is this a spacemarl run folder?")
-    return found
+    return sorted(found.values())
 
 
 def record_team(algo: CCEA, params: Any, team: Array, seed: int = 0) -> list[Any]:
