@@ -208,9 +208,14 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     if args.backend != "inprocess" or args.workers is not None:
         import inspect
 
-        if "backend" not in inspect.signature(module.run).parameters:
+        accepted = inspect.signature(module.run).parameters
+        if "backend" not in accepted:
             raise SystemExit(f"reproduce: {args.name} runs in-process only (no --backend)")
-        placement = {"backend": args.backend, "workers": args.workers}
+        placement = {"backend": args.backend}
+        if args.workers is not None:
+            if "workers" not in accepted:
+                raise SystemExit(f"reproduce: {args.name} takes no --workers")
+            placement["workers"] = args.workers
     outcome = module.run(
         size, args.out, progress=not args.no_progress, command=sys.argv, **placement
     )
