@@ -111,14 +111,14 @@ SIZES: dict[str, Size] = {
         samples_per_team=64,
         perturbations=6,
     ),
-    "medium": Size(
+    "medium": Size(  # ≤ 20 minutes on 2 cores
         seeds=8,
-        population=30,
-        generations=300,
-        chunk=50,
-        eval_episodes=8,
+        population=16,
+        generations=120,
+        chunk=40,
+        eval_episodes=4,
         untrained_teams=16,
-        samples_per_team=256,
+        samples_per_team=128,
         perturbations=8,
     ),
     "full": Size(

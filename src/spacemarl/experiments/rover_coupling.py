@@ -62,7 +62,8 @@ class Size:
 SIZES: dict[str, Size] = {
     "smoke": Size(seeds=2, population=4, generations=3, chunk=3, eval_episodes=2),
     "quick": Size(seeds=6, population=16, generations=100, chunk=25, eval_episodes=4),
-    "medium": Size(seeds=10, population=30, generations=400, chunk=50, eval_episodes=8),
+    # medium: ≤ 20 minutes on 2 cores (the D++ cell evaluates 82 counterfactuals per step)
+    "medium": Size(seeds=10, population=16, generations=150, chunk=50, eval_episodes=4),
     "full": Size(seeds=30, population=50, generations=3000, chunk=100, eval_episodes=16),
 }
 
