@@ -39,19 +39,19 @@ from spacemarl.algos.a2c import A2C, A2CConfig
 from spacemarl.algos.common.checkpoint import save_pytree, write_text_atomic
 from spacemarl.algos.dqn import DQN, DQNConfig
 from spacemarl.analysis import plots
-from spacemarl.analysis.provenance import provenance, provenance_markdown
+from spacemarl.analysis.provenance import provenance_markdown
 from spacemarl.analysis.report import (
     figures_markdown,
     format_ci,
     iqm_summary,
     markdown_table,
-    new_run_dir,
     write_csv,
 )
 from spacemarl.analysis.stats import paired_difference, running_average
 from spacemarl.core.types import TimeStep
 from spacemarl.core.wrappers import Wrapper
 from spacemarl.envs.eos import EOSEnv, EOSParams, heuristic_policy, make_eos
+from spacemarl.experiments.runs import begin_run
 from spacemarl.runner import Cell, run_grid
 
 Array = jax.Array
@@ -884,19 +884,16 @@ def run(
     progress: bool = True,
     command: list[str] | None = None,
     backend: str = "inprocess",
+    workers: int | None = None,
     run_dir: str | Path | None = None,
 ) -> Outcome:
     """Run the reproduction at ``size_name`` and write ``<out_root>/eos/<timestamp>/``.
 
     ``run_dir`` continues an earlier run folder instead (finished cells are not rerun).
     """
-    if size_name not in SIZES:
-        raise ValueError(
-            f"{NAME}: size = {size_name!r} is not allowed; expected one of {tuple(SIZES)}"
-        )
-    size = SIZES[size_name]
-    folder = Path(run_dir) if run_dir is not None else new_run_dir(out_root, NAME)
-    info = provenance(command)
+    size, folder, info = begin_run(
+        NAME, SIZES, size_name, out_root, run_dir=run_dir, command=command, backend=backend
+    )
     specs = cells_for(size)
     cells = [Cell(s.key, CELL_FN, {"spec": s.to_json()}) for s in specs]
     config = {
@@ -917,7 +914,7 @@ def run(
     }
     write_text_atomic(folder / "config.json", json.dumps(config, indent=2))
     started = time.perf_counter()
-    results = run_grid(cells, folder, backend=backend, progress=progress)
+    results = run_grid(cells, folder, backend=backend, workers=workers, progress=progress)
     elapsed = time.perf_counter() - started
     claims = claims_table(results, size)
     _write_results(folder, results, claims)

@@ -34,12 +34,11 @@ import spacemarl.envs  # noqa: F401  (registers the environments)
 from spacemarl.algos.ccea import CCEA, CCEAConfig
 from spacemarl.algos.common.checkpoint import write_text_atomic
 from spacemarl.algos.common.rollout import record_episode
-from spacemarl.analysis.provenance import provenance, provenance_markdown
+from spacemarl.analysis.provenance import provenance_markdown
 from spacemarl.analysis.report import (
     figures_markdown,
     format_ci,
     markdown_table,
-    new_run_dir,
     write_csv,
 )
 from spacemarl.core.registry import make
@@ -56,6 +55,7 @@ from spacemarl.credit.alignment import (
 from spacemarl.credit.structures import SHORT_NAMES
 from spacemarl.envs.rover import RoverEnv, RoverParams, RoverSummary
 from spacemarl.experiments.rover_coupling import ccea_cell, collect_policies
+from spacemarl.experiments.runs import begin_run
 from spacemarl.experiments.training import load_policies
 from spacemarl.runner import Cell, cell_dir, run_grid
 
@@ -666,19 +666,16 @@ def run(
     progress: bool = True,
     command: list[str] | None = None,
     backend: str = "inprocess",
+    workers: int | None = None,
     run_dir: str | Path | None = None,
 ) -> Outcome:
     """Run the reproduction at ``size_name`` and write ``<out_root>/rover-alignment/<timestamp>/``.
 
     ``run_dir`` continues an earlier run folder instead (finished cells are not rerun).
     """
-    if size_name not in SIZES:
-        raise ValueError(
-            f"{NAME}: size = {size_name!r} is not allowed; expected one of {tuple(SIZES)}"
-        )
-    size = SIZES[size_name]
-    folder = Path(run_dir) if run_dir is not None else new_run_dir(out_root, NAME)
-    info = provenance(command)
+    size, folder, info = begin_run(
+        NAME, SIZES, size_name, out_root, run_dir=run_dir, command=command, backend=backend
+    )
     train = training_cells(size)
     config: dict[str, Any] = {
         "name": NAME,
@@ -688,11 +685,11 @@ def run(
     }
     write_text_atomic(folder / "config.json", json.dumps(config, indent=2))
     started = time.perf_counter()
-    trained = run_grid(train, folder, backend=backend, progress=progress)
+    trained = run_grid(train, folder, backend=backend, workers=workers, progress=progress)
     collect_policies(folder, train, trained)
     policies = [str((cell_dir(folder, c.key) / trained[c.key]["policy"]).resolve()) for c in train]
     estimate = estimation_cells(size, policies)
-    estimates = run_grid(estimate, folder, backend=backend, progress=progress)
+    estimates = run_grid(estimate, folder, backend=backend, workers=workers, progress=progress)
     elapsed = time.perf_counter() - started
     config["cells"] = [c.to_json() for c in train + estimate]
     write_text_atomic(folder / "config.json", json.dumps(config, indent=2))

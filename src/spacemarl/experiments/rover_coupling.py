@@ -24,18 +24,18 @@ import numpy as np
 from spacemarl.algos.ccea import CCEAConfig
 from spacemarl.algos.common.checkpoint import write_text_atomic
 from spacemarl.analysis import plots
-from spacemarl.analysis.provenance import provenance, provenance_markdown
+from spacemarl.analysis.provenance import provenance_markdown
 from spacemarl.analysis.report import (
     figures_markdown,
     format_ci,
     markdown_table,
-    new_run_dir,
     paired_claim,
     write_csv,
 )
 from spacemarl.analysis.stats import bootstrap_ci, iqm, paired_difference, running_average
 from spacemarl.credit.structures import SHORT_NAMES
 from spacemarl.experiments.cells import train_cell
+from spacemarl.experiments.runs import begin_run
 from spacemarl.experiments.training import TrainSpec
 from spacemarl.runner import Cell, cell_dir, run_grid
 
@@ -255,19 +255,16 @@ def run(
     progress: bool = True,
     command: list[str] | None = None,
     backend: str = "inprocess",
+    workers: int | None = None,
     run_dir: str | Path | None = None,
 ) -> Outcome:
     """Run the reproduction at ``size_name`` and write ``<out_root>/rover-coupling/<timestamp>/``.
 
     ``run_dir`` continues an earlier run folder instead (finished cells are not rerun).
     """
-    if size_name not in SIZES:
-        raise ValueError(
-            f"{NAME}: size = {size_name!r} is not allowed; expected one of {tuple(SIZES)}"
-        )
-    size = SIZES[size_name]
-    folder = Path(run_dir) if run_dir is not None else new_run_dir(out_root, NAME)
-    info = provenance(command)
+    size, folder, info = begin_run(
+        NAME, SIZES, size_name, out_root, run_dir=run_dir, command=command, backend=backend
+    )
     cells = cells_for(size)
     config = {
         "name": NAME,
@@ -279,7 +276,7 @@ def run(
     }
     write_text_atomic(folder / "config.json", json.dumps(config, indent=2))
     started = time.perf_counter()
-    results = run_grid(cells, folder, backend=backend, progress=progress)
+    results = run_grid(cells, folder, backend=backend, workers=workers, progress=progress)
     elapsed = time.perf_counter() - started
     collect_policies(folder, cells, results)
 

@@ -23,15 +23,16 @@ import numpy as np
 from spacemarl.algos.ccea import CCEAConfig
 from spacemarl.algos.common.checkpoint import write_text_atomic
 from spacemarl.analysis import plots
-from spacemarl.analysis.provenance import provenance, provenance_markdown
-from spacemarl.analysis.report import new_run_dir, paired_claim, write_csv
+from spacemarl.analysis.provenance import provenance_markdown
+from spacemarl.analysis.report import paired_claim, write_csv
 from spacemarl.analysis.stats import bootstrap_ci, iqm
 from spacemarl.credit.structures import SHORT_NAMES
 from spacemarl.envs.rover.render import render_episode
 from spacemarl.experiments.cells import training_cell
 from spacemarl.experiments.rover_sweeps import analyse_radius, analyse_team, cell_key, sweep_cells
+from spacemarl.experiments.runs import begin_run
 from spacemarl.experiments.training import TrainSpec, load_policies, record_team
-from spacemarl.runner import BACKENDS, Cell, run_grid
+from spacemarl.runner import Cell, run_grid
 
 NAME = "rover-rewards"
 REWARDS: tuple[str, ...] = ("global", "local", "difference")
@@ -170,15 +171,9 @@ def run(
     ``pool`` or ``ray``); its result lands in ``results/<key>.json`` and its policies under
     ``cells/<key>/policies/``.
     """
-    if size_name not in SIZES:
-        raise ValueError(
-            f"{NAME}: size = {size_name!r} is not allowed; expected one of {tuple(SIZES)}"
-        )
-    if backend not in BACKENDS:
-        raise ValueError(f"{NAME}: backend = {backend!r} is not allowed; expected {BACKENDS}")
-    size = SIZES[size_name]
-    run_dir = new_run_dir(out_root, NAME)
-    info = provenance(command)
+    size, run_dir, info = begin_run(
+        NAME, SIZES, size_name, out_root, command=command, backend=backend
+    )
     cells = grid(size)
     config = {
         "name": NAME,
