@@ -129,7 +129,7 @@ def test_two_cell_study_writes_the_report_and_skips_on_rerun(
     assert [r["communication_radius"] for r in rows] == ["3", "40"]
     finals = {}
     for key in keys:
-        assert (run_dir / "cells" / key / "policies" / "team.msgpack").exists()
+        assert (run_dir / "cells" / key / "policies" / f"{key}.msgpack").exists()
         result = json.loads((run_dir / "results" / f"{key}.json").read_text())["result"]
         finals[key] = np.asarray(result["final"])
         assert finals[key].shape == (2,) and np.isfinite(finals[key]).all()

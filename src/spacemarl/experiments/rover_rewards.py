@@ -336,7 +336,7 @@ def _report(
             f"| {row['preset']} | {row['claim']} | {row['document']} "
             f"| {row['better_iqm']:.3f} vs {row['worse_iqm']:.3f} "
             f"| {row['mean_difference']:+.3f} [{row['ci_low']:+.3f}, {row['ci_high']:+.3f}] "
-            f"| {row['relative_improvement_pct']:+.1f} % | {'yes' if row['holds'] else 'no'} |"
+            f"| {_percent(row['relative_improvement_pct'])} | {'yes' if row['holds'] else 'no'} |"
         )
     lines += [
         "",
@@ -362,3 +362,8 @@ def _report(
         "",
     ]
     return "\n".join(lines)
+
+
+def _percent(value: float) -> str:
+    """``+12.3 %``, or ``—`` where a relative figure does not apply (NaN)."""
+    return "—" if np.isnan(value) else f"{value:+.1f} %"
