@@ -29,11 +29,10 @@ from spacemarl.algos.common.distributions import MaskedCategorical, forbidden_ta
 from spacemarl.algos.common.evaluation import MaskedPolicy
 from spacemarl.algos.common.networks import ActorCritic
 from spacemarl.algos.common.returns import gae
-from spacemarl.algos.common.team import TeamNetwork
+from spacemarl.algos.common.team import TeamNetwork, discrete_dims
 from spacemarl.algos.common.vec_env import EpisodeTracker, reset_envs, step_envs
 from spacemarl.core.env import MultiAgentEnv
 from spacemarl.core.params import param
-from spacemarl.core.spaces import Box, Discrete
 from spacemarl.core.types import TimeStep
 
 Array = jax.Array
@@ -161,14 +160,7 @@ class A2C:
     def __init__(self, env: MultiAgentEnv[Any, Any], config: A2CConfig | None = None) -> None:
         self.env = env
         self.config = config or A2CConfig()
-        params = env.default_params()
-        action_spec, obs_spec = env.action_spec(params), env.observation_spec(params)
-        if not isinstance(action_spec, Discrete):
-            raise TypeError(f"A2C needs a Discrete action spec, got {action_spec!r}")
-        if not isinstance(obs_spec, Box) or len(obs_spec.shape) != 1:
-            raise TypeError(f"A2C needs a flat Box observation, got {obs_spec!r}")
-        self.n_actions = action_spec.n
-        self.obs_dim = obs_spec.shape[0]
+        self.n_actions, self.obs_dim = discrete_dims(env, "A2C")
         cfg = self.config
         self.network = TeamNetwork(
             ActorCritic(self.n_actions, tuple(cfg.trunk_sizes), tuple(cfg.trunk_activations)),

@@ -42,11 +42,10 @@ from spacemarl.algos.common.replay import (
     replay_sample,
 )
 from spacemarl.algos.common.targets import target_update
-from spacemarl.algos.common.team import TeamNetwork
+from spacemarl.algos.common.team import TeamNetwork, discrete_dims
 from spacemarl.algos.common.vec_env import EpisodeTracker, reset_envs, step_envs
 from spacemarl.core.env import MultiAgentEnv
 from spacemarl.core.params import param
-from spacemarl.core.spaces import Box, Discrete
 from spacemarl.core.types import TimeStep
 
 Array = jax.Array
@@ -208,14 +207,7 @@ class DQN:
     def __init__(self, env: MultiAgentEnv[Any, Any], config: DQNConfig | None = None) -> None:
         self.env = env
         self.config = config or DQNConfig()
-        params = env.default_params()
-        action_spec, obs_spec = env.action_spec(params), env.observation_spec(params)
-        if not isinstance(action_spec, Discrete):
-            raise TypeError(f"DQN needs a Discrete action spec, got {action_spec!r}")
-        if not isinstance(obs_spec, Box) or len(obs_spec.shape) != 1:
-            raise TypeError(f"DQN needs a flat Box observation, got {obs_spec!r}")
-        self.n_actions = action_spec.n
-        self.obs_dim = obs_spec.shape[0]
+        self.n_actions, self.obs_dim = discrete_dims(env, "DQN")
         cfg = self.config
         self.network = TeamNetwork(
             MLP(tuple(cfg.hidden_sizes), self.n_actions, cfg.activation),

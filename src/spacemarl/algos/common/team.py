@@ -14,7 +14,22 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
+from spacemarl.core.env import MultiAgentEnv
+from spacemarl.core.spaces import Box, Discrete
+
 Array = jax.Array
+
+
+def discrete_dims(env: MultiAgentEnv[Any, Any], owner: str) -> tuple[int, int]:
+    """``(n_actions, obs_dim)`` of an environment with a ``Discrete`` action spec and a flat
+    ``Box`` observation; ``TypeError`` naming ``owner`` otherwise."""
+    params = env.default_params()
+    action_spec, obs_spec = env.action_spec(params), env.observation_spec(params)
+    if not isinstance(action_spec, Discrete):
+        raise TypeError(f"{owner} needs a Discrete action spec, got {action_spec!r}")
+    if not isinstance(obs_spec, Box) or len(obs_spec.shape) != 1:
+        raise TypeError(f"{owner} needs a flat Box observation, got {obs_spec!r}")
+    return action_spec.n, obs_spec.shape[0]
 
 
 @dataclass(frozen=True)
