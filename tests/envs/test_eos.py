@@ -8,7 +8,6 @@ import warnings
 from functools import cache
 from typing import Any
 
-import gymnasium
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -31,6 +30,7 @@ from spacemarl.envs.eos.env import CAPTURE, DOWNLINK, NOOP, TRANSFER_LEFT, TRANS
 from spacemarl.envs.eos.presets import preset_settings
 from spacemarl.envs.eos.render import render_episode, render_frame, save_png
 from spacemarl.interop import SpacemarlParallelEnv
+from spacemarl.interop.gymnasium_spaces import MaskedDiscrete
 
 REWARDS = ("r1", "r2", "r3", "r3_literal")
 
@@ -571,25 +571,10 @@ def test_check_env(preset: str) -> None:
     check_env(env, params)
 
 
-class MaskedDiscrete(gymnasium.spaces.Discrete):
-    """A Discrete space whose plain ``sample()`` draws among the allowed actions only.
-
-    PettingZoo's parallel tests sample ``action_space(agent).sample()`` without the info's mask,
-    and every EOS preset masks some actions (the adapter rejects those).
-    """
-
-    def __init__(self, allowed: np.ndarray) -> None:
-        super().__init__(len(allowed))
-        self.allowed = allowed.astype(np.int8)
-
-    def sample(self, mask: Any = None, probability: Any = None) -> np.int64:
-        return super().sample(mask=self.allowed if mask is None else mask)
-
-
 def masked_adapter(env: EOSEnv, params: EOSParams, render_mode: str | None = None) -> Any:
+    """The adapter as users get it: its discrete spaces sample only allowed actions."""
     adapter = SpacemarlParallelEnv(env, params, render_mode=render_mode)
-    for i, agent in enumerate(adapter.possible_agents):
-        adapter.action_spaces[agent] = MaskedDiscrete(env.mask[i])
+    assert all(isinstance(adapter.action_space(a), MaskedDiscrete) for a in adapter.possible_agents)
     return adapter
 
 

@@ -538,3 +538,18 @@ def test_rollout_matches_jax_step_env(rover_envs: dict[str, tuple[Any, Any]]) ->
     np.testing.assert_allclose(
         adapter.state(), np.asarray(env.global_state(state, params)).reshape(-1), atol=1e-6
     )
+
+
+def test_masked_discrete_samples_only_the_current_allowed_actions() -> None:
+    from spacemarl.interop.gymnasium_spaces import MaskedDiscrete
+
+    current: list[np.ndarray | None] = [None]
+    space = MaskedDiscrete(5, lambda: current[0], seed=0)
+    assert {int(space.sample()) for _ in range(200)} == {0, 1, 2, 3, 4}  # before any reset
+    current[0] = np.array([False, True, False, True, False])
+    assert {int(space.sample()) for _ in range(200)} == {1, 3}
+    explicit = np.array([1, 0, 0, 0, 0], dtype=np.int8)
+    assert {int(space.sample(mask=explicit)) for _ in range(20)} == {0}
+    assert space.contains(np.int32(0)) and space.n == 5  # the mask is state, not space
+    current[0] = np.zeros(5, dtype=bool)  # nothing allowed: fall back to the whole space
+    assert 0 <= int(space.sample()) < 5

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium
@@ -57,3 +58,32 @@ def _bound(value: Any) -> Any:
     """A Box bound as a Python float when scalar (so Gymnasium broadcasts it), else an array."""
     arr = np.asarray(value, dtype=np.float64)
     return float(arr) if arr.ndim == 0 else arr
+
+
+class MaskedDiscrete(gymnasium.spaces.Discrete):
+    """A Gymnasium ``Discrete`` whose plain ``sample()`` draws among the allowed actions only.
+
+    ``current_mask()`` returns the agent's action mask ``(n,) bool`` of the latest reset or step
+    (or None before the first reset); a ``sample()`` with no ``mask``/``probability`` argument
+    uses it, so generic tools that sample ``action_space(agent)`` (PettingZoo's own tests, random
+    baselines) never pick a masked action. ``contains`` still accepts every action of the space:
+    the mask belongs to the state, not to the space.
+    """
+
+    def __init__(
+        self,
+        n: int,
+        current_mask: Callable[[], np.ndarray | None],
+        seed: int | None = None,
+    ) -> None:
+        # the same int32 dtype as to_gymnasium (the stubs only admit int64 in a subclass)
+        super().__init__(n, seed=seed, dtype=np.int32)  # type: ignore[arg-type]
+        self._current_mask = current_mask
+
+    def sample(self, mask: Any = None, probability: Any = None) -> Any:
+        """A uniformly random allowed action (see the class docstring)."""
+        if mask is None and probability is None:
+            allowed = self._current_mask()
+            if allowed is not None and bool(np.any(allowed)):
+                mask = np.asarray(allowed, dtype=np.int8)
+        return super().sample(mask=mask, probability=probability)

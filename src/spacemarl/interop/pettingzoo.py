@@ -26,7 +26,7 @@ from spacemarl.core.env import MultiAgentEnv
 from spacemarl.core.registry import make
 from spacemarl.core.spaces import Box, Discrete
 from spacemarl.core.types import TimeStep
-from spacemarl.interop.gymnasium_spaces import to_gymnasium
+from spacemarl.interop.gymnasium_spaces import MaskedDiscrete, to_gymnasium
 
 Array = jax.Array
 
@@ -165,7 +165,7 @@ class SpacemarlParallelEnv(ParallelEnv[str, np.ndarray, Any]):
             agent: to_gymnasium(self._obs_spec) for agent in self.possible_agents
         }
         self.action_spaces: dict[str, gymnasium.spaces.Space[Any]] = {
-            agent: to_gymnasium(self._action_spec) for agent in self.possible_agents
+            agent: self._make_action_space(i) for i, agent in enumerate(self.possible_agents)
         }
         self._reset_fn, self._step_fn, self._global_state_fn = _compiled(env)
 
@@ -175,6 +175,15 @@ class SpacemarlParallelEnv(ParallelEnv[str, np.ndarray, Any]):
         self._state_space: gymnasium.spaces.Box | None = None
 
     # -- spaces ------------------------------------------------------------------------------
+    def _make_action_space(self, i: int) -> gymnasium.spaces.Space[Any]:
+        """Agent ``i``'s space; a discrete one samples only what the current mask allows."""
+        if isinstance(self._action_spec, Discrete):
+            return MaskedDiscrete(
+                int(self._action_spec.n),
+                lambda: None if self._mask is None else self._mask[i],
+            )
+        return to_gymnasium(self._action_spec)
+
     def observation_space(self, agent: str) -> gymnasium.spaces.Space[Any]:
         """The (cached, per-agent) Gymnasium observation space of ``agent``."""
         return self.observation_spaces[self._check_agent(agent)]
