@@ -343,6 +343,7 @@ class Toy(MultiAgentEnv[ToyState, ToyParams]):
             truncated=jnp.asarray(False),
             alive=jnp.ones((n,), bool),
             action_mask=mask,
+            final_action_mask=mask,
             info={"t": state.time},
         )
 
@@ -524,6 +525,31 @@ def test_check_env_catches_wrong_final_obs():
 
     with pytest.raises(EnvCheckError, match="final_obs differs from obs"):
         check_env(NoFinalObs(), ToyParams())
+
+
+def test_final_action_mask_is_the_ending_states_and_action_mask_the_new_episodes():
+    class TimeMasked(Toy):  # a mask that depends on the state: True only at even time
+        def _ts(self, state, reward, terminated):
+            ts = super()._ts(state, reward, terminated)
+            mask = jnp.broadcast_to(state.time % 2 == 0, ts.action_mask.shape)
+            return ts.replace(action_mask=mask, final_action_mask=mask)
+
+    _, (_, ts) = scan_steps(TimeMasked(max_steps=3), ToyParams(), 6)
+    truncated = np.asarray(ts.truncated)
+    mask, final = np.asarray(ts.action_mask)[..., 0], np.asarray(ts.final_action_mask)[..., 0]
+    # the episode ends at time 3 (odd: masked out); the reset state has time 0 (allowed)
+    assert not final[truncated].any() and mask[truncated].all()
+    np.testing.assert_array_equal(mask[~truncated], final[~truncated])
+
+
+def test_check_env_catches_wrong_final_action_mask():
+    class NoFinalMask(Toy):
+        def step(self, key, state, actions, params):
+            state, ts = super().step(key, state, actions, params)
+            return state, ts.replace(final_action_mask=~ts.final_action_mask)
+
+    with pytest.raises(EnvCheckError, match="final_action_mask differs from action_mask"):
+        check_env(NoFinalMask(), ToyParams())
 
 
 def test_check_env_catches_late_truncation():

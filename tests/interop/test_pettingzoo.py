@@ -103,6 +103,7 @@ class ToyEnv(MultiAgentEnv[ToyState, ToyParams]):
             truncated=jnp.asarray(False),
             alive=state.alive,
             action_mask=self._mask(),
+            final_action_mask=self._mask(),
             info=ToyMetrics(jnp.sum(state.pos), state.time),
         )
 

@@ -124,8 +124,8 @@ class Transition:
         actions: ``(n_agents,) int32``.
         rewards: ``(n_agents,) float32``.
         next_obs: ``(n_agents, obs_dim)`` the reached observation (``final_obs``).
-        next_mask: ``(n_agents, n_actions) bool`` the next step's action mask (the reset
-            episode's after an auto-reset; see docs/seed-fidelity.md).
+        next_mask: ``(n_agents, n_actions) bool`` the reached state's action mask
+            (``final_action_mask``: the ending episode's, also after an auto-reset).
         terminated: ``() bool`` no bootstrap past this transition.
         alive: ``(n_agents,) bool`` agents that acted.
     """
@@ -337,7 +337,7 @@ class DQN:
                 actions=actions,
                 rewards=nxt.reward,
                 next_obs=nxt.final_obs,
-                next_mask=nxt.action_mask,
+                next_mask=nxt.final_action_mask,
                 terminated=nxt.terminated,
                 alive=ts.alive,
             )

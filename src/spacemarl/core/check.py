@@ -60,6 +60,7 @@ def _check_timestep(env: MultiAgentEnv[Any, Any], ts: TimeStep, params: Any, whe
         "truncated": ((), np.bool_),
         "alive": ((n,), np.bool_),
         "action_mask": ((n, n_actions), np.bool_),
+        "final_action_mask": ((n, n_actions), np.bool_),
     }
     for name, (shape, dtype) in expected.items():
         value = np.asarray(getattr(ts, name))
@@ -178,6 +179,14 @@ def check_env(
             same = np.array_equal(np.asarray(traj.obs[t]), np.asarray(traj.final_obs[t]))
             if not same:
                 _fail(f"step {t}: final_obs differs from obs although the episode goes on")
+            same_mask = np.array_equal(
+                np.asarray(traj.action_mask[t]), np.asarray(traj.final_action_mask[t])
+            )
+            if not same_mask:
+                _fail(
+                    f"step {t}: final_action_mask differs from action_mask although the episode "
+                    "goes on"
+                )
 
     # the observation after an auto-reset is the reset observation for the reset key
     reset_state, reset_ts = env.reset(jax.random.PRNGKey(seed + 3), params)

@@ -95,8 +95,8 @@ class MultiAgentEnv(ABC, Generic[State, Params]):
         Returns:
             The next state (a fresh episode's if this one ended) and the time step, whose
             ``obs``, ``alive`` and ``action_mask`` then belong to the new episode while
-            ``final_obs``, ``reward``, ``terminated``, ``truncated`` and ``info`` belong to the
-            transition that ended the old one.
+            ``final_obs``, ``final_action_mask``, ``reward``, ``terminated``, ``truncated`` and
+            ``info`` belong to the transition that ended the old one.
         """
         key_step, key_reset = jax.random.split(key)
         next_state, ts = self.step_env(key_step, state, actions, params)
@@ -113,6 +113,7 @@ class MultiAgentEnv(ABC, Generic[State, Params]):
             truncated=truncated,
             alive=jnp.where(done, reset_ts.alive, ts.alive),
             action_mask=jnp.where(done, reset_ts.action_mask, ts.action_mask),
+            final_action_mask=ts.action_mask,
         )
         return merged_state, merged_ts
 

@@ -23,7 +23,10 @@ class TimeStep:
         truncated: ``() bool`` — the time limit ended it.
         alive: ``(n_agents,) bool`` — agents able to act on ``obs`` (failed ones are False).
         action_mask: ``(n_agents, n_actions) bool`` for discrete actions; all True otherwise
-            (``n_actions`` is 1 for continuous actions).
+            (``n_actions`` is 1 for continuous actions) — after an auto-reset, the new episode's.
+        final_action_mask: ``(n_agents, n_actions) bool`` — the mask of the state the step
+            reached (equal to ``action_mask`` unless the episode ended), for the masked
+            bootstrap of a time-out.
         info: typed per-environment metrics; on the step that ends an episode they describe
             the episode that just ended.
     """
@@ -35,6 +38,7 @@ class TimeStep:
     truncated: Array
     alive: Array
     action_mask: Array
+    final_action_mask: Array
     info: Any
 
     @property

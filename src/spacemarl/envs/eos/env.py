@@ -457,6 +457,7 @@ class EOSEnv(MultiAgentEnv[EOSState, EOSParams]):
             truncated=jnp.asarray(False),
             alive=state.alive,
             action_mask=jnp.asarray(self.mask),
+            final_action_mask=jnp.asarray(self.mask),
             info=self._metrics(state, jnp.asarray(False)),
         )
         return state, ts
@@ -539,6 +540,7 @@ class EOSEnv(MultiAgentEnv[EOSState, EOSParams]):
             truncated=capped & ~starved,
             alive=alive,
             action_mask=jnp.asarray(self.mask),
+            final_action_mask=jnp.asarray(self.mask),
             info=self._metrics(new_state, starved),
         )
         return new_state, ts

@@ -262,6 +262,7 @@ class RoverEnv(MultiAgentEnv[RoverState, RoverParams]):
             truncated=jnp.asarray(False),
             alive=alive,
             action_mask=jnp.ones((self.num_agents, 1), bool),
+            final_action_mask=jnp.ones((self.num_agents, 1), bool),
             info=RoverMetrics(jnp.float32(0.0), jnp.int32(0), zeros),
         )
         return state, ts
@@ -292,6 +293,7 @@ class RoverEnv(MultiAgentEnv[RoverState, RoverParams]):
             truncated=jnp.asarray(False),
             alive=alive,
             action_mask=jnp.ones((n, 1), bool),
+            final_action_mask=jnp.ones((n, 1), bool),
             info=RoverMetrics(
                 objective=jnp.sum(best_objective),
                 pois_observed=jnp.sum(best_objective > 0).astype(jnp.int32),

@@ -139,6 +139,7 @@ class BanditEnv(MultiAgentEnv[BanditState, BanditParams]):
             truncated=jnp.asarray(False),
             alive=jnp.ones((self.num_agents,), bool),
             action_mask=jnp.asarray(params.arm_mask, bool),
+            final_action_mask=jnp.asarray(params.arm_mask, bool),
             info=info,
         )
 

@@ -157,6 +157,7 @@ class CorridorEnv(MultiAgentEnv[CorridorState, CorridorParams]):
             truncated=jnp.asarray(False),
             alive=jnp.ones((self.num_agents,), bool),
             action_mask=self._mask(positions, params),
+            final_action_mask=self._mask(positions, params),
             info=info,
         )
 
