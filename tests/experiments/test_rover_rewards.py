@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 from pathlib import Path
 
@@ -99,3 +100,20 @@ def test_quick_claim_difference_beats_global(tmp_path: Path) -> None:
     assert outcome.finals["random"]["difference"].shape[0] >= 8
     for preset in ("paper-fig4", "random"):
         assert claims[(preset, "D > G")]["ci_low"] > 0, claims[(preset, "D > G")]
+
+    # the sweeps' claims that held at the medium size, at quick budgets (the main cells above
+    # are reused from the same folder): D stays above G at a small communication radius and
+    # with a smaller team. G's radius trend and the growth of D's relative advantage did not
+    # hold at medium (docs/reproductions/rover-rewards.md) and are reported, not asserted.
+    from spacemarl.experiments.rover_sweeps import analyse_radius, analyse_team
+    from spacemarl.runner import run_grid
+
+    size = dataclasses.replace(
+        rover_rewards.SIZES["quick"], radii=(1.0, float("inf")), team_sizes=(4, 8)
+    )
+    results = run_grid(rover_rewards.grid(size), outcome.run_dir, progress=False)
+    _, radius, _ = analyse_radius(results, size.radius_preset, size.radii, outcome.run_dir)
+    _, team, _ = analyse_team(results, size.team_preset, size.team_sizes, outcome.run_dir)
+    swept = {c["claim"]: c for c in radius + team}
+    for claim in ("D > G at r_c = 1", "D > G with 4 rovers", "D > G with 8 rovers"):
+        assert swept[claim]["ci_low"] > 0, swept[claim]
