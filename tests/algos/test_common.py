@@ -121,3 +121,19 @@ def test_run_episode_plays_the_episode_env_step_plays() -> None:
     np.testing.assert_allclose(float(result.info.objective), objective, rtol=1e-6)
     _, steps = record_episode(env, params, policy, key)
     np.testing.assert_allclose(float(steps.info.objective[-1]), objective, rtol=1e-6)
+
+
+def test_play_episode_ends_at_an_environments_own_truncation() -> None:
+    """EOS ends an episode at its capture cap (a truncation before ``max_steps``)."""
+    from spacemarl.algos.common.rollout import play_episode
+    from spacemarl.envs.eos import make_eos
+    from spacemarl.envs.eos.heuristics import heuristic_policy as eos_heuristic
+
+    env, params = make_eos("single")
+    result = jax.jit(
+        lambda k: play_episode(env, params, lambda s, ts, kk: eos_heuristic(env, s, params), k)
+    )(jax.random.PRNGKey(0))
+    assert int(result.info.captured_total) == 200  # the cap: 20 × the initial memory
+    assert 0 < int(result.length) < env.max_steps
+    assert int(result.info.length) == int(result.length)
+    assert int(result.forbidden) == 0

@@ -9,7 +9,9 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from spacemarl.algos.common.distributions import forbidden_taken
 from spacemarl.core.env import MultiAgentEnv
+from spacemarl.core.spaces import Discrete
 
 Array = jax.Array
 TeamPolicy = Callable[[Array, Array], Array]  # (obs (N, obs_dim), key) -> actions (N, …)
@@ -23,45 +25,64 @@ class EpisodeResult:
         returns: ``(n_agents,)`` undiscounted sum of rewards until the episode ended.
         length: ``() int32`` steps until it ended.
         info: the environment's metrics at the episode's last step.
+        forbidden: ``() int32`` actions the mask forbade that alive agents took (discrete
+            action spaces; always 0 for continuous ones).
     """
 
     returns: Array
     length: Array
     info: Any
+    forbidden: Array
 
 
-def run_episode(
-    env: MultiAgentEnv[Any, Any], params: Any, policy: TeamPolicy, key: Array
+# (state, time step, key) -> team actions: a policy that may read the true state (heuristics)
+StateActor = Callable[[Any, Any, Array], Array]
+
+
+def play_episode(
+    env: MultiAgentEnv[Any, Any], params: Any, act: StateActor, key: Array
 ) -> EpisodeResult:
-    """Play one episode of at most ``env.max_steps`` steps with ``policy``.
+    """Play one episode of at most ``env.max_steps`` steps with ``act(state, ts, key)``.
 
     The scan runs ``max_steps`` steps of ``step_env`` with the keys ``env.step`` would use (so
     the episode is the one ``env.step`` plays), without computing the auto-reset nobody reads;
-    rewards after an early termination are masked out, and ``info`` is the ending step's.
+    rewards and forbidden actions after an early termination are masked out, and ``info`` is
+    the ending step's.
     """
+    discrete = isinstance(env.action_spec(params), Discrete)
     key_reset, key_run = jax.random.split(key)
     state, ts = env.reset(key_reset, params)
     zeros = jnp.zeros((env.num_agents,), jnp.float32)
 
     def body(carry: Any, k: Array) -> tuple[Any, None]:
-        state, ts, returns, length, done, info = carry
+        state, ts, returns, length, bad, done, info = carry
         k_act, k_step = jax.random.split(k)
-        actions = policy(ts.obs, k_act)
-        state, ts_next = env.step_env(step_key(k_step), state, actions, params)
+        actions = act(state, ts, k_act)
         live = ~done
+        if discrete:
+            bad = bad + jnp.where(live, forbidden_taken(actions, ts.action_mask, ts.alive), 0)
+        state, ts_next = env.step_env(step_key(k_step), state, actions, params)
         returns = returns + jnp.where(live, ts_next.reward, 0.0)
         length = length + live.astype(jnp.int32)
         info = jax.tree_util.tree_map(
             lambda new, old: jnp.where(live, new, old), ts_next.info, info
         )
-        ended = ts_next.terminated | (state.time >= env.max_steps)
-        return (state, ts_next, returns, length, done | ended, info), None
+        # the time limit, or an environment's own truncation (``early_truncation``)
+        ended = ts_next.done | (state.time >= env.max_steps)
+        return (state, ts_next, returns, length, bad, done | ended, info), None
 
-    carry = (state, ts, zeros, jnp.int32(0), jnp.asarray(False), ts.info)
-    (_, _, returns, length, _, info), _ = jax.lax.scan(
+    carry = (state, ts, zeros, jnp.int32(0), jnp.int32(0), jnp.asarray(False), ts.info)
+    (_, _, returns, length, bad, _, info), _ = jax.lax.scan(
         body, carry, jax.random.split(key_run, env.max_steps)
     )
-    return EpisodeResult(returns=returns, length=length, info=info)
+    return EpisodeResult(returns=returns, length=length, info=info, forbidden=bad)
+
+
+def run_episode(
+    env: MultiAgentEnv[Any, Any], params: Any, policy: TeamPolicy, key: Array
+) -> EpisodeResult:
+    """:func:`play_episode` with a policy of the observations ``(obs, key) -> actions``."""
+    return play_episode(env, params, lambda state, ts, k: policy(ts.obs, k), key)
 
 
 def step_key(key: Array) -> Array:
