@@ -12,11 +12,11 @@ import pytest
 
 import spacemarl.envs  # noqa: F401  (registers the toy environments)
 from spacemarl.algos.a2c import A2C, A2CConfig
-from spacemarl.algos.common.checkpoint import load_pytree, save_pytree
 from spacemarl.algos.common.driver import run_chunked
 from spacemarl.algos.common.evaluation import evaluate
 from spacemarl.core.params import field_docs
 from spacemarl.core.registry import make
+from spacemarl.storage import load_pytree, save_pytree
 
 SEEDS = 3
 EVAL_KEYS = jax.random.split(jax.random.PRNGKey(99), 4)

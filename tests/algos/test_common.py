@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 import spacemarl
-from spacemarl.algos.common.checkpoint import load_pytree, save_pytree
 from spacemarl.algos.common.driver import run_chunked
 from spacemarl.algos.common.rollout import record_episode, run_episode
 from spacemarl.envs.rover.heuristics import heuristic_policy
+from spacemarl.storage import load_pytree, save_pytree
 
 
 def _counter_run(state: jax.Array, n: int) -> tuple[jax.Array, jax.Array]:

@@ -12,9 +12,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from spacemarl.algos.common.checkpoint import load_pytree
 from spacemarl.envs.eos import make_eos, random_policy
 from spacemarl.experiments import REPRODUCTIONS, eos
+from spacemarl.storage import load_pytree
 
 
 @pytest.fixture(scope="module")

@@ -1,7 +1,7 @@
 """Standard result figures: learning curves, final-performance bars, sweeps, heatmaps.
 
 Every function validates its inputs (``ValueError`` on bad shapes / values), draws
-with the project style from :mod:`spacemarl.core.style` (matplotlib Agg),
+with the project style from :mod:`spacemarl.style` (matplotlib Agg),
 saves a PNG to ``path`` (parent folders created) and returns that path.
 
 Aggregation follows :mod:`spacemarl.analysis.stats`: the line / bar is the
@@ -20,7 +20,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from spacemarl.analysis.stats import bootstrap_ci, iqm
-from spacemarl.core.style import new_figure, save_figure
+from spacemarl.style import new_figure, save_figure
 
 __all__ = ["final_bars", "heatmap", "learning_curves", "sweep_plot"]
 

@@ -15,8 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from spacemarl.algos.common.checkpoint import write_text_atomic
 from spacemarl.analysis.stats import bootstrap_ci, iqm, paired_difference, relative_improvement
+from spacemarl.storage import write_text_atomic
 
 
 def new_run_dir(out_root: str | Path, name: str) -> Path:

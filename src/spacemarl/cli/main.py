@@ -116,7 +116,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 
 
 def _cmd_render(args: argparse.Namespace) -> int:
-    from spacemarl.core.style import save_gif
+    from spacemarl.style import save_gif
 
     target = Path(args.target)
     if target.is_dir():

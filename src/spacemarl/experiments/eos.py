@@ -36,7 +36,6 @@ from flax import struct
 from tqdm.auto import tqdm
 
 from spacemarl.algos.a2c import A2C, A2CConfig
-from spacemarl.algos.common.checkpoint import save_pytree, write_text_atomic
 from spacemarl.algos.dqn import DQN, DQNConfig
 from spacemarl.analysis import plots
 from spacemarl.analysis.provenance import provenance_markdown
@@ -53,6 +52,7 @@ from spacemarl.core.wrappers import Wrapper
 from spacemarl.envs.eos import EOSEnv, EOSParams, heuristic_policy, make_eos
 from spacemarl.experiments.runs import begin_run
 from spacemarl.runner import Cell, run_grid
+from spacemarl.storage import save_pytree, write_text_atomic
 
 Array = jax.Array
 NAME = "eos"

@@ -32,7 +32,6 @@ import numpy as np
 
 import spacemarl.envs  # noqa: F401  (registers the environments)
 from spacemarl.algos.ccea import CCEA, CCEAConfig
-from spacemarl.algos.common.checkpoint import write_text_atomic
 from spacemarl.algos.common.rollout import record_episode
 from spacemarl.analysis.provenance import provenance_markdown
 from spacemarl.analysis.report import (
@@ -42,7 +41,6 @@ from spacemarl.analysis.report import (
     write_csv,
 )
 from spacemarl.core.registry import make
-from spacemarl.core.style import STYLE, save_figure
 from spacemarl.credit.alignment import (
     DEFAULT_TOLERANCE,
     AlignmentResult,
@@ -58,6 +56,8 @@ from spacemarl.experiments.rover_coupling import ccea_cell, collect_policies
 from spacemarl.experiments.runs import begin_run
 from spacemarl.experiments.training import load_policies
 from spacemarl.runner import Cell, cell_dir, run_grid
+from spacemarl.storage import write_text_atomic
+from spacemarl.style import STYLE, save_figure
 
 Array = jax.Array
 

@@ -22,7 +22,6 @@ from typing import Any
 import numpy as np
 
 from spacemarl.algos.ccea import CCEAConfig
-from spacemarl.algos.common.checkpoint import write_text_atomic
 from spacemarl.analysis import plots
 from spacemarl.analysis.provenance import provenance_markdown
 from spacemarl.analysis.report import (
@@ -38,6 +37,7 @@ from spacemarl.experiments.cells import train_cell
 from spacemarl.experiments.runs import begin_run
 from spacemarl.experiments.training import TrainSpec
 from spacemarl.runner import Cell, cell_dir, run_grid
+from spacemarl.storage import write_text_atomic
 
 NAME = "rover-coupling"
 PRESET = "coupled"

@@ -21,7 +21,6 @@ from typing import Any
 import numpy as np
 
 from spacemarl.algos.ccea import CCEAConfig
-from spacemarl.algos.common.checkpoint import write_text_atomic
 from spacemarl.analysis import plots
 from spacemarl.analysis.provenance import provenance_markdown
 from spacemarl.analysis.report import paired_claim, write_csv
@@ -33,6 +32,7 @@ from spacemarl.experiments.rover_sweeps import analyse_radius, analyse_team, cel
 from spacemarl.experiments.runs import begin_run
 from spacemarl.experiments.training import TrainSpec, load_policies, record_team
 from spacemarl.runner import Cell, run_grid
+from spacemarl.storage import write_text_atomic
 
 NAME = "rover-rewards"
 REWARDS: tuple[str, ...] = ("global", "local", "difference")

@@ -40,7 +40,6 @@ import numpy as np
 import yaml
 
 from spacemarl.algos.ccea import CCEAConfig
-from spacemarl.algos.common.checkpoint import write_text_atomic
 from spacemarl.analysis import plots
 from spacemarl.analysis.provenance import provenance, provenance_markdown
 from spacemarl.analysis.report import (
@@ -55,6 +54,7 @@ from spacemarl.credit.structures import SHORT_NAMES
 from spacemarl.experiments.cells import training_cell
 from spacemarl.experiments.training import TrainSpec
 from spacemarl.runner import BACKENDS, Cell, run_grid
+from spacemarl.storage import write_text_atomic
 
 SIZES: tuple[str, ...] = ("smoke", "quick", "medium", "full")
 ALGORITHMS: tuple[str, ...] = ("ccea",)

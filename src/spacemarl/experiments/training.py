@@ -20,12 +20,12 @@ from flax import serialization
 
 import spacemarl.envs  # noqa: F401  (registers the environments)
 from spacemarl.algos.ccea import CCEA, CCEAConfig, CCEAMetrics, CCEAState
-from spacemarl.algos.common.checkpoint import load_pytree, save_pytree, write_text_atomic
 from spacemarl.algos.common.driver import run_chunked
 from spacemarl.algos.common.rollout import record_episode
 from spacemarl.core.env import MultiAgentEnv
 from spacemarl.core.params import check_int
 from spacemarl.core.registry import make
+from spacemarl.storage import load_pytree, save_pytree, write_text_atomic
 
 Array = jax.Array
 

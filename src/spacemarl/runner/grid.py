@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from spacemarl.algos.common.checkpoint import write_text_atomic
+from spacemarl.storage import write_text_atomic
 
 _KEY = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.=+,-]*$")
 RESULT_FORMAT = "spacemarl.cell-result/1"

@@ -9,8 +9,8 @@ from typing import Any
 
 import numpy as np
 
-from spacemarl.core.style import figure_to_rgb, new_figure, save_gif
 from spacemarl.envs.eos.generator import station_cells
+from spacemarl.style import figure_to_rgb, new_figure, save_gif
 
 TARGET_COLOR = "#d62728"
 STATION_COLOR = "#2ca02c"

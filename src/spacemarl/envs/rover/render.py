@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from spacemarl.core.style import figure_to_rgb, new_figure, save_gif
+from spacemarl.style import figure_to_rgb, new_figure, save_gif
 
 
 def render_frame(env: Any, params: Any, states: Sequence[Any], title: str = "") -> np.ndarray:

@@ -1,7 +1,12 @@
-"""Safe checkpoint I/O: any pytree to flax msgpack (no pickle), written atomically."""
+"""Atomic file writes and safe serialisation, shared by every layer (a leaf module).
+
+Pytrees go to flax msgpack (never pickle); JSON documents are written atomically, so a crash
+leaves the old file or the new one, never half of either.
+"""
 
 from __future__ import annotations
 
+import json
 import os
 import tempfile
 from pathlib import Path
@@ -48,3 +53,24 @@ def load_pytree(path: str | Path, template: T) -> T:
     """Read a pytree saved by :func:`save_pytree` into the structure of ``template``."""
     raw = serialization.msgpack_restore(Path(path).read_bytes())
     return serialization.from_state_dict(template, raw)
+
+
+def to_jsonable(value: Any) -> Any:
+    """``value`` with arrays and NumPy scalars turned into (nested) Python lists and numbers."""
+    if isinstance(value, dict):
+        return {str(k): to_jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [to_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray | np.generic | jax.Array):
+        return np.asarray(value).tolist()
+    return value
+
+
+def write_json_atomic(path: str | Path, data: Any, indent: int | None = 2) -> Path:
+    """Write ``data`` (arrays allowed, see :func:`to_jsonable`) as JSON to ``path`` atomically."""
+    return write_text_atomic(path, json.dumps(to_jsonable(data), indent=indent))
+
+
+def read_json(path: str | Path) -> Any:
+    """Read a JSON document written by :func:`write_json_atomic`."""
+    return json.loads(Path(path).read_text())
