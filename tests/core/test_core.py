@@ -555,7 +555,8 @@ def test_check_env_catches_wrong_final_action_mask():
 def test_check_env_catches_late_truncation():
     class LateTruncation(Toy):
         def step(self, key, state, actions, params):  # a base class that never truncates
-            return self.step_env(jax.random.split(key)[0], state, actions, params)
+            state, ts = self.step_env(jax.random.split(key)[0], state, actions, params)
+            return state, self.complete(state, ts, params)
 
     with pytest.raises(EnvCheckError, match="no truncation at max_steps 3"):
         check_env(LateTruncation(), ToyParams())

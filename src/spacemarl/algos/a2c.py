@@ -24,9 +24,16 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
+from spacemarl.algos.api import (
+    Act,
+    Algorithm,
+    KnownAnswer,
+    Metrics,
+    Requirements,
+    register_algorithm,
+)
 from spacemarl.algos.common.config import validate_config
 from spacemarl.algos.common.distributions import MaskedCategorical, forbidden_taken
-from spacemarl.algos.common.evaluation import MaskedPolicy
 from spacemarl.algos.common.networks import ActorCritic
 from spacemarl.algos.common.returns import gae
 from spacemarl.algos.common.team import TeamNetwork, discrete_dims
@@ -124,24 +131,21 @@ class A2CState:
 
 @struct.dataclass
 class A2CMetrics:
-    """Per-update metrics (stacked ``(n_updates, …)`` by ``run``).
+    """A2C's own per-update diagnostics (``Metrics.learner``).
 
     Attributes:
-        episode_return: ``(n_agents,)`` last finished training-episode return, mean over envs.
-        episode_length: ``()`` its length; episodes: ``() int32`` finished so far.
         policy_loss, value_loss, entropy: ``()`` this update's loss terms (means over alive
             agent-steps); grad_norm: ``()`` global gradient norm before clipping.
         forbidden_actions: ``() int32`` masked actions taken while acting (always 0).
+        env_steps: ``() int32`` team transitions collected so far (all environments).
     """
 
-    episode_return: Array
-    episode_length: Array
-    episodes: Array
     policy_loss: Array
     value_loss: Array
     entropy: Array
     grad_norm: Array
     forbidden_actions: Array
+    env_steps: Array
 
 
 def global_norm(tree: Any) -> Array:
@@ -149,17 +153,21 @@ def global_norm(tree: Any) -> Array:
     return jnp.sqrt(sum(jnp.sum(jnp.square(x)) for x in jax.tree_util.tree_leaves(tree)))
 
 
-class A2C:
-    """A2C under the algorithm contract: ``init``, ``run``, ``policy``.
+class A2C(Algorithm[A2CState]):
+    """A2C under the learner protocol (:class:`~spacemarl.algos.api.Algorithm`).
 
     Args:
         env: any environment with a ``Discrete`` action spec and a flat ``Box`` observation.
         config: :class:`A2CConfig`.
     """
 
+    name = "a2c"
+    config_class = A2CConfig
+    requires = Requirements(actions=("discrete",))
+    config: A2CConfig
+
     def __init__(self, env: MultiAgentEnv[Any, Any], config: A2CConfig | None = None) -> None:
-        self.env = env
-        self.config = config or A2CConfig()
+        super().__init__(env, config)
         self.n_actions, self.obs_dim = discrete_dims(env, "A2C")
         cfg = self.config
         self.network = TeamNetwork(
@@ -176,7 +184,6 @@ class A2C:
         )
         chain = [optax.clip_by_global_norm(cfg.max_grad_norm)] if cfg.max_grad_norm < INF else []
         self.optimizer = optax.chain(*chain, base)
-        self.run = jax.jit(self._run, static_argnums=1)
 
     def memory_bytes(self, n_seeds: int = 1) -> int:
         """Bytes of one rollout's storage for ``n_seeds`` runs (A2C keeps no replay)."""
@@ -196,34 +203,24 @@ class A2C:
             opt_state=self.optimizer.init(params),
             env_state=env_state,
             timestep=timestep,
-            episodes=EpisodeTracker.create(cfg.num_envs, self.env.num_agents),
+            episodes=EpisodeTracker.create(timestep),
             key=k_state,
             updates=jnp.int32(0),
             env_steps=jnp.int32(0),
             env_params=env_params,
         )
 
-    def _run(self, state: A2CState, n_updates: int) -> tuple[A2CState, A2CMetrics]:
-        return jax.lax.scan(lambda s, _: self.update(s), state, None, length=n_updates)
+    def policy_params(self, state: A2CState) -> Any:
+        """The actor-critic parameters."""
+        return state.params
 
-    def policy(self, state: A2CState) -> MaskedPolicy:
-        """Greedy masked policy ``(obs (N, obs_dim), key, mask (N, A) | None) -> (N,) int32``."""
-        params = state.params
+    def make_policy(self, policy_params: Any, deterministic: bool = True) -> Act:
+        """Greedy (``deterministic``) or sampling masked policy of the actor."""
 
-        def act(obs: Array, key: Array, mask: Array | None = None) -> Array:
-            del key
-            logits, _ = self.network.apply(params, obs)
-            return MaskedCategorical.create(logits, mask).greedy()
-
-        return act
-
-    def stochastic_policy(self, state: A2CState) -> MaskedPolicy:
-        """The sampling policy ``(obs, key, mask | None) -> (N,) int32`` that training follows."""
-        params = state.params
-
-        def act(obs: Array, key: Array, mask: Array | None = None) -> Array:
-            logits, _ = self.network.apply(params, obs)
-            return MaskedCategorical.create(logits, mask).sample(key)
+        def act(obs: Array, key: Array, mask: Array, carry: Any) -> tuple[Array, Any]:
+            logits, _ = self.network.apply(policy_params, obs)
+            dist = MaskedCategorical.create(logits, mask)
+            return (dist.greedy() if deterministic else dist.sample(key)), carry
 
         return act
 
@@ -251,7 +248,7 @@ class A2C:
                 s,
                 env_state=env_state,
                 timestep=nxt,
-                episodes=s.episodes.update(nxt.reward, nxt.done),
+                episodes=s.episodes.update(nxt),
                 key=key,
                 env_steps=s.env_steps + actions.shape[0],
             )
@@ -290,7 +287,7 @@ class A2C:
         total = policy_loss + cfg.value_coef * value_loss - cfg.entropy_coef * entropy
         return total, (policy_loss, value_loss, entropy)
 
-    def update(self, state: A2CState) -> tuple[A2CState, A2CMetrics]:
+    def update(self, state: A2CState) -> tuple[A2CState, Metrics]:
         """One rollout and one gradient step."""
         state, rollout = self.collect(state)
         grads, (policy_loss, value_loss, entropy) = jax.grad(self.loss, has_aux=True)(
@@ -299,17 +296,42 @@ class A2C:
         updates, opt_state = self.optimizer.update(grads, state.opt_state, state.params)
         params = optax.apply_updates(state.params, updates)
         bad = forbidden_taken(rollout.actions, rollout.mask, rollout.alive)
+        episodes, episode_metrics = state.episodes.metrics()
         state = dataclasses.replace(
-            state, params=params, opt_state=opt_state, updates=state.updates + 1
+            state,
+            params=params,
+            opt_state=opt_state,
+            episodes=episodes,
+            updates=state.updates + 1,
         )
-        metrics = A2CMetrics(
-            episode_return=state.episodes.mean_return(),
-            episode_length=state.episodes.mean_length(),
-            episodes=state.episodes.completed,
+        learner = A2CMetrics(
             policy_loss=policy_loss,
             value_loss=value_loss,
             entropy=entropy,
             grad_norm=global_norm(grads),
             forbidden_actions=bad,
+            env_steps=state.env_steps,
         )
-        return state, metrics
+        return state, Metrics(episode_metrics, learner)
+
+
+register_algorithm(
+    A2C,
+    "synchronous advantage actor-critic (discrete, masked), per-agent or shared networks",
+    known_answers=(
+        # the team corridor's optimum is 0.7 per agent (docs: envs/toy/corridor.py)
+        KnownAnswer(
+            env_id="corridor-v0",
+            preset="team",
+            config={
+                "num_envs": 16,
+                "trunk_sizes": (32,),
+                "trunk_activations": ("tanh",),
+                "learning_rate": 3e-3,
+                "gae_lambda": 0.95,
+            },
+            updates=400,
+            threshold=0.69,
+        ),
+    ),
+)

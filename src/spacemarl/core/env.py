@@ -73,10 +73,46 @@ class MultiAgentEnv(ABC, Generic[State, Params]):
     def global_state(self, state: State, params: Params) -> Array:
         """``(num_agents, state_dim) float32`` agent-specific global state for central critics."""
 
+    def team_state(self, global_state: Array, params: Params) -> Array:
+        """``(team_dim,) float32`` team-level state for mixers (QMIX), from the global rows.
+
+        A function of ``global_state (num_agents, state_dim)`` only, so a learner forms it for
+        ``TimeStep.global_state`` and ``final_global_state`` alike. The default flattens the
+        rows (``team_dim = num_agents * state_dim``); an environment may override it with a
+        compact team-level description (each row repeats what the whole team shares).
+        """
+        del params
+        return jnp.reshape(global_state, (-1,))
+
     # -- public API ------------------------------------------------------------------------
+    def complete(self, state: State, ts: TimeStep, params: Params) -> TimeStep:
+        """Fill the fields the core owns (``final_alive``, ``global_state``,
+        ``final_global_state``) of a time step ``reset_env``/``step_env`` returned for
+        ``state``, the state it describes."""
+        rows = self.global_state(state, params)
+        return dataclasses.replace(
+            ts, final_alive=ts.alive, global_state=rows, final_global_state=rows
+        )
+
     def reset(self, key: Array, params: Params) -> tuple[State, TimeStep]:
         """Start an episode. ``key``: PRNG key; returns the state and the first time step."""
-        return self.reset_env(key, params)
+        state, ts = self.reset_env(key, params)
+        return state, self.complete(state, ts, params)
+
+    def step_once(
+        self, key: Array, state: State, actions: Array, params: Params
+    ) -> tuple[State, TimeStep]:
+        """One step without auto-reset: ``step_env``, the time limit, the core's fields.
+
+        For drivers that manage episodes themselves (episode rollouts, the PettingZoo
+        adapter). ``truncated`` is set at ``max_steps`` (or by ``step_env`` itself with
+        ``early_truncation``) and cleared where the episode terminated. ``key`` is the key
+        ``step_env`` receives; :meth:`step` calls this with the first half of its own key.
+        """
+        next_state, ts = self.step_env(key, state, actions, params)
+        truncated = (ts.truncated | (next_state.time >= self.max_steps)) & ~ts.terminated
+        ts = dataclasses.replace(ts, truncated=truncated)
+        return next_state, self.complete(next_state, ts, params)
 
     def step(
         self, key: Array, state: State, actions: Array, params: Params
@@ -94,15 +130,15 @@ class MultiAgentEnv(ABC, Generic[State, Params]):
 
         Returns:
             The next state (a fresh episode's if this one ended) and the time step, whose
-            ``obs``, ``alive`` and ``action_mask`` then belong to the new episode while
-            ``final_obs``, ``final_action_mask``, ``reward``, ``terminated``, ``truncated`` and
-            ``info`` belong to the transition that ended the old one.
+            ``obs``, ``alive``, ``action_mask`` and ``global_state`` then belong to the new
+            episode while ``final_obs``, ``final_alive``, ``final_action_mask``,
+            ``final_global_state``, ``reward``, ``terminated``, ``truncated`` and ``info``
+            belong to the transition that ended the old one.
         """
         key_step, key_reset = jax.random.split(key)
-        next_state, ts = self.step_env(key_step, state, actions, params)
-        truncated = (ts.truncated | (next_state.time >= self.max_steps)) & ~ts.terminated
-        done = ts.terminated | truncated
-        reset_state, reset_ts = self.reset_env(key_reset, params)
+        next_state, ts = self.step_once(key_step, state, actions, params)
+        done = ts.done
+        reset_state, reset_ts = self.reset(key_reset, params)
         merged_state = jax.tree_util.tree_map(
             lambda r, s: jnp.where(done, r, s), reset_state, next_state
         )
@@ -110,10 +146,12 @@ class MultiAgentEnv(ABC, Generic[State, Params]):
             ts,
             obs=jnp.where(done, reset_ts.obs, ts.obs),
             final_obs=ts.obs,
-            truncated=truncated,
             alive=jnp.where(done, reset_ts.alive, ts.alive),
+            final_alive=ts.alive,
             action_mask=jnp.where(done, reset_ts.action_mask, ts.action_mask),
             final_action_mask=ts.action_mask,
+            global_state=jnp.where(done, reset_ts.global_state, ts.global_state),
+            final_global_state=ts.global_state,
         )
         return merged_state, merged_ts
 

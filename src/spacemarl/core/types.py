@@ -29,6 +29,18 @@ class TimeStep:
             bootstrap of a time-out.
         info: typed per-environment metrics; on the step that ends an episode they describe
             the episode that just ended.
+        final_alive: ``(n_agents,) bool`` — the alive set of the state the step reached (equal
+            to ``alive`` unless the episode ended): who may be bootstrapped or credited
+            posthumously at the end of an episode.
+        global_state: ``(n_agents, state_dim) float32`` — ``env.global_state`` of the state
+            acted on next (after an auto-reset, the new episode's), for centralised critics.
+        final_global_state: ``(n_agents, state_dim) float32`` — ``env.global_state`` of the
+            state the step reached, computed before the auto-reset (equal to ``global_state``
+            unless the episode ended), for bootstrapping a time-out.
+
+    Environments build the first nine fields in ``reset_env``/``step_env`` and leave the last
+    three at ``None``; the core's ``reset``, ``step`` and ``step_once`` fill them in, so every
+    time step a learner sees carries all twelve.
     """
 
     obs: Array
@@ -40,6 +52,9 @@ class TimeStep:
     action_mask: Array
     final_action_mask: Array
     info: Any
+    final_alive: Any = None
+    global_state: Any = None
+    final_global_state: Any = None
 
     @property
     def done(self) -> Array:

@@ -32,7 +32,7 @@ import numpy as np
 
 import spacemarl.envs  # noqa: F401  (registers the environments)
 from spacemarl.algos.ccea import CCEA, CCEAConfig
-from spacemarl.algos.common.rollout import record_episode
+from spacemarl.algos.common.rollout import record_episode, team_act
 from spacemarl.analysis.provenance import provenance_markdown
 from spacemarl.analysis.report import (
     figures_markdown,
@@ -206,7 +206,7 @@ def sample_state(
         rover ``i`` at step ``t0``.
     """
     k_episode, k_step, k_agent, k_self, k_others = jax.random.split(key, 5)
-    states, _ = record_episode(env, params, algo.team_policy(team), k_episode)
+    states, _ = record_episode(env, params, team_act(algo.team_policy(team)), k_episode)
     n, horizon = env.num_agents, env.max_steps
     start = jax.random.randint(k_step, (), 0, horizon)
     agent = jax.random.randint(k_agent, (), 0, n)

@@ -21,7 +21,7 @@ from flax import serialization
 import spacemarl.envs  # noqa: F401  (registers the environments)
 from spacemarl.algos.ccea import CCEA, CCEAConfig, CCEAMetrics, CCEAState
 from spacemarl.algos.common.driver import run_chunked
-from spacemarl.algos.common.rollout import record_episode
+from spacemarl.algos.common.rollout import record_episode, team_act
 from spacemarl.core.env import MultiAgentEnv
 from spacemarl.core.params import check_int
 from spacemarl.core.registry import make
@@ -236,6 +236,8 @@ def find_policies(run_dir: str | Path) -> list[Path]:
 def record_team(algo: CCEA, params: Any, team: Array, seed: int = 0) -> list[Any]:
     """The states of one evaluation episode of ``team`` as a list (for rendering)."""
     key = algo.evaluation_keys()[seed % algo.config.eval_episodes]
-    states, _ = jax.jit(lambda k: record_episode(algo.env, params, algo.team_policy(team), k))(key)
+    states, _ = jax.jit(
+        lambda k: record_episode(algo.env, params, team_act(algo.team_policy(team)), k)
+    )(key)
     n = int(np.asarray(states.time).shape[0])
     return [jax.tree_util.tree_map(lambda x, t=t: x[t], states) for t in range(n)]

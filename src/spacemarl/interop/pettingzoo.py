@@ -1,12 +1,12 @@
 """A PettingZoo ``ParallelEnv`` over any spacemarl :class:`~spacemarl.core.env.MultiAgentEnv`.
 
-The adapter drives ``env.step_env`` directly (no auto-reset), holds the JAX state and PRNG key,
+The adapter drives ``env.step_once`` directly (no auto-reset), holds the JAX state and PRNG key,
 removes failed agents from ``agents``, puts each agent's action mask in its ``info`` and checks
 every incoming action before stepping.
 
 Key schedule (so that a JAX rollout can reproduce an adapter's): ``reset(seed=s)`` sets
-``key = PRNGKey(s)``, then ``key, k = split(key)`` and ``reset_env(k, params)``; every ``step``
-does ``key, k = split(key)`` and ``step_env(k, state, actions, params)``.
+``key = PRNGKey(s)``, then ``key, k = split(key)`` and ``reset(k, params)``; every ``step``
+does ``key, k = split(key)`` and ``step_once(k, state, actions, params)``.
 """
 
 from __future__ import annotations
@@ -43,17 +43,21 @@ def _reset_impl(
     env: MultiAgentEnv[Any, Any], key: Array, params: Any
 ) -> tuple[Array, Any, TimeStep]:
     key, k_reset = jax.random.split(key)
-    state, ts = env.reset_env(k_reset, params)
-    return key, state, ts
+    state, ts = env.reset(k_reset, params)
+    return key, state, _host_fields(ts)
 
 
 def _step_impl(
     env: MultiAgentEnv[Any, Any], key: Array, state: Any, actions: Array, params: Any
 ) -> tuple[Array, Any, TimeStep, Array]:
     key, k_step = jax.random.split(key)
-    next_state, ts = env.step_env(k_step, state, actions, params)
-    truncated = ts.truncated | ((next_state.time >= env.max_steps) & ~ts.terminated)
-    return key, next_state, ts, truncated
+    next_state, ts = env.step_once(k_step, state, actions, params)
+    return key, next_state, _host_fields(ts), ts.truncated
+
+
+def _host_fields(ts: TimeStep) -> TimeStep:
+    """The fields the adapter reads: the core's learner-side fields stay on the device."""
+    return dataclasses.replace(ts, final_alive=None, global_state=None, final_global_state=None)
 
 
 def _global_state_impl(env: MultiAgentEnv[Any, Any], state: Any, params: Any) -> Array:
