@@ -1,14 +1,45 @@
-"""One module per reproduction; :data:`REPRODUCTIONS` maps each name to its module."""
+"""One module per reproduction; :data:`REPRODUCTIONS` maps each name to it.
 
+A reproduction on the framework (:mod:`spacemarl.experiments.framework`) exposes a module-level
+``REPRODUCTION`` (a :class:`~spacemarl.experiments.framework.Reproduction`), and
+``REPRODUCTIONS[name]`` is that object, run by ``run_reproduction``. A reproduction not yet
+moved onto the framework is its module, with a ``run()`` of its own.
+
+The registry imports a reproduction's module only when it is looked up, so that running one
+reproduction (or importing the framework) does not import every other one.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Iterator, Mapping
 from types import ModuleType
+from typing import Any
 
-from spacemarl.experiments import eos, rover_alignment, rover_coupling, rover_rewards
-
-REPRODUCTIONS: dict[str, ModuleType] = {
-    rover_rewards.NAME: rover_rewards,
-    rover_alignment.NAME: rover_alignment,
-    rover_coupling.NAME: rover_coupling,
-    eos.NAME: eos,
+MODULES: dict[str, str] = {
+    "rover-rewards": "spacemarl.experiments.rover_rewards",
+    "rover-alignment": "spacemarl.experiments.rover_alignment",
+    "rover-coupling": "spacemarl.experiments.rover_coupling",
+    "eos": "spacemarl.experiments.eos",
 }
 
-__all__ = ["REPRODUCTIONS"]
+
+class _Registry(Mapping[str, Any]):
+    """Name -> the reproduction's ``REPRODUCTION`` object, or its module (imported on lookup)."""
+
+    def __getitem__(self, name: str) -> Any:
+        if name not in MODULES:
+            raise KeyError(name)
+        module: ModuleType = importlib.import_module(MODULES[name])
+        return getattr(module, "REPRODUCTION", module)
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(MODULES)
+
+    def __len__(self) -> int:
+        return len(MODULES)
+
+
+REPRODUCTIONS: Mapping[str, Any] = _Registry()
+
+__all__ = ["MODULES", "REPRODUCTIONS"]
