@@ -1,11 +1,25 @@
 """spacemarl's environments; importing this package registers them."""
 
+from collections.abc import Sequence
+from typing import Any
+
 from spacemarl.core.registry import register
 from spacemarl.envs.eos import PRESETS as EOS_PRESETS
+from spacemarl.envs.eos import heuristic_policy as eos_heuristic
 from spacemarl.envs.eos import make_eos
 from spacemarl.envs.rover import PRESETS as ROVER_PRESETS
+from spacemarl.envs.rover import heuristic_policy as rover_heuristic
 from spacemarl.envs.rover import make_rover
 from spacemarl.envs.toy import BANDIT_PRESETS, CORRIDOR_PRESETS, make_bandit, make_corridor
+
+
+def _rover_frame(env: Any, params: Any, states: Sequence[Any]) -> Any:
+    """The rover renderer (trajectories so far), imported on first use: matplotlib is slow
+    to import and most users of the environments never draw."""
+    from spacemarl.envs.rover.render import render_frame
+
+    return render_frame(env, params, states)
+
 
 register(
     "rover-v0",
@@ -13,6 +27,8 @@ register(
     ROVER_PRESETS,
     "paper-fig4",
     "continuous rover domain: N rovers observe POIs (seed 000)",
+    heuristic=rover_heuristic,
+    renderer=_rover_frame,
 )
 register("bandit-v0", make_bandit, BANDIT_PRESETS, "single", "one-step bandit, known best arm")
 register("corridor-v0", make_corridor, CORRIDOR_PRESETS, "default", "1-D corridor, known optimum")
@@ -23,6 +39,7 @@ register(
     EOS_PRESETS,
     "single",
     "Earth-observation constellation: memory, downlink, transfers (seed 001)",
+    heuristic=eos_heuristic,
 )
 
 __all__ = ["make_eos", "make_rover"]

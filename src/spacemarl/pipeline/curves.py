@@ -1,0 +1,101 @@
+"""Learning curves: a run's per-update metrics averaged over blocks of ``log_every`` updates.
+
+Per update a learner reports :class:`~spacemarl.algos.api.Metrics`: the standard episode part
+(the mean return, length and final info of the training episodes that finished during the
+update, and how many did) beside its own diagnostics. A curve point summarises one block of
+``log_every`` updates (the last block may be shorter):
+
+- episode quantities (``returns`` — averaged over agents —, ``lengths`` and every ``info``
+  field — averaged over any agent axis) are the mean over the *episodes* that finished in the
+  block: each update's mean weighted by its ``finished`` count. A block in which no episode
+  finished takes the plain mean of its updates, which by the metrics' convention repeat the
+  last update in which some did;
+- ``finished`` is the number of episodes that finished in the block;
+- every learner diagnostic is the plain mean over the block's updates (per-agent diagnostics
+  averaged over agents first).
+
+Curves are plain JSON: ``(seeds, points)`` nested lists.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from spacemarl.algos.api import Metrics
+from spacemarl.pipeline.evaluate import info_fields
+
+
+def _per_update(leaf: Any) -> np.ndarray:
+    """``(S, U, …)`` → ``(S, U)`` float64, averaging any trailing (agent) axes."""
+    x = np.asarray(leaf, dtype=np.float64)
+    return x.reshape(x.shape[0], x.shape[1], -1).mean(axis=-1)
+
+
+def block_means(
+    values: np.ndarray, log_every: int, weights: np.ndarray | None = None
+) -> np.ndarray:
+    """``(S, U)`` → ``(S, ceil(U / log_every))`` block means (weighted where ``weights`` is given).
+
+    Args:
+        values: ``(S, U)`` per-update values.
+        log_every: updates per block; the last block holds the remainder.
+        weights: ``(S, U)`` non-negative weights (episodes finished); a block whose weights
+            sum to 0 takes the plain mean of its values.
+    """
+    seeds, updates = values.shape
+    points = math.ceil(updates / log_every)
+    pad = points * log_every - updates
+    v = np.pad(values, ((0, 0), (0, pad))).reshape(seeds, points, log_every)
+    present = np.pad(np.ones_like(values), ((0, 0), (0, pad))).reshape(seeds, points, log_every)
+    plain = (v * present).sum(-1) / present.sum(-1)
+    if weights is None:
+        return plain
+    w = np.pad(np.asarray(weights, np.float64), ((0, 0), (0, pad))).reshape(v.shape)
+    total = w.sum(-1)
+    weighted = (v * w).sum(-1) / np.where(total > 0, total, 1.0)
+    return np.where(total > 0, weighted, plain)
+
+
+def block_ends(updates: int, log_every: int) -> list[int]:
+    """The update count at the end of every block: ``[log_every, 2·log_every, …, updates]``."""
+    return [min(b * log_every, updates) for b in range(1, math.ceil(updates / log_every) + 1)]
+
+
+def learning_curves(metrics: Metrics, log_every: int) -> dict[str, Any]:
+    """The block-averaged curves of ``metrics`` (leaves ``(seeds, updates, …)``, NumPy).
+
+    Returns:
+        ``updates`` ``(points,)`` the update count at each block's end; ``episodes`` with
+        ``returns``, ``lengths``, ``finished`` and ``info`` ``{field: …}``; ``learner``
+        ``{diagnostic: …}`` — every curve ``(seeds, points)``.
+    """
+    episodes = metrics.episodes
+    finished = np.asarray(episodes.finished, dtype=np.float64)
+    updates = finished.shape[1]
+    counts = block_means(finished, log_every) * _block_sizes(updates, log_every)[None, :]
+
+    def weighted(leaf: Any) -> list[Any]:
+        return block_means(_per_update(leaf), log_every, finished).tolist()
+
+    return {
+        "log_every": log_every,
+        "updates": block_ends(updates, log_every),
+        "episodes": {
+            "returns": weighted(episodes.returns),
+            "lengths": weighted(episodes.lengths),
+            "finished": np.rint(counts).astype(np.int64).tolist(),
+            "info": {name: weighted(leaf) for name, leaf in info_fields(episodes.info).items()},
+        },
+        "learner": {
+            name: block_means(_per_update(leaf), log_every).tolist()
+            for name, leaf in info_fields(metrics.learner).items()
+        },
+    }
+
+
+def _block_sizes(updates: int, log_every: int) -> np.ndarray:
+    ends = np.asarray(block_ends(updates, log_every))
+    return np.diff(np.concatenate([[0], ends])).astype(np.float64)
