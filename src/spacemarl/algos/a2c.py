@@ -15,7 +15,6 @@ and a value head; lr 3e-4, γ 0.99. One network per agent (independent learners)
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -32,18 +31,19 @@ from spacemarl.algos.api import (
     Requirements,
     register_algorithm,
 )
+from spacemarl.algos.common.collector import Collector, EnvLoop, Sampler, Transition
 from spacemarl.algos.common.config import validate_config
 from spacemarl.algos.common.distributions import MaskedCategorical, forbidden_taken
 from spacemarl.algos.common.networks import ActorCritic
+from spacemarl.algos.common.normalize import standardize
+from spacemarl.algos.common.optim import global_norm, make_optimizer
 from spacemarl.algos.common.returns import gae
 from spacemarl.algos.common.team import TeamNetwork, discrete_dims
-from spacemarl.algos.common.vec_env import EpisodeTracker, reset_envs, step_envs
 from spacemarl.core.env import MultiAgentEnv
 from spacemarl.core.params import param
 from spacemarl.core.types import TimeStep
 
 Array = jax.Array
-INF = math.inf
 
 
 @dataclass(frozen=True)
@@ -83,49 +83,21 @@ class A2CConfig:
 
 
 @struct.dataclass
-class Rollout:
-    """What one rollout keeps, time first: leaves ``(rollout_length, num_envs, …)``.
-
-    Attributes:
-        obs: ``(T, E, N, obs_dim)`` observations acted on.
-        mask: ``(T, E, N, A) bool`` their action masks.
-        alive: ``(T, E, N) bool`` agents that acted.
-        actions: ``(T, E, N) int32``.
-        rewards: ``(T, E, N) float32``.
-        final_obs: ``(T, E, N, obs_dim)`` reached observations (for bootstrapping).
-        terminated, done: ``(T, E) bool``.
-    """
-
-    obs: Array
-    mask: Array
-    alive: Array
-    actions: Array
-    rewards: Array
-    final_obs: Array
-    terminated: Array
-    done: Array
-
-
-@struct.dataclass
 class A2CState:
     """Training state of A2C (everything a resumed run needs).
 
     Attributes:
         params: actor-critic parameters; opt_state: optimiser state.
-        env_state, timestep: ``(num_envs, …)`` environments and their last time steps.
-        episodes: running episode statistics.
-        key: PRNG key; updates: ``() int32``; env_steps: ``() int32`` team transitions.
+        loop: the ``num_envs`` environments, their last time steps, the episode statistics,
+            the collection key and the team-transition count (:class:`EnvLoop`).
+        updates: ``() int32``.
         env_params: the environment's parameters.
     """
 
     params: Any
     opt_state: Any
-    env_state: Any
-    timestep: TimeStep
-    episodes: EpisodeTracker
-    key: Array
+    loop: EnvLoop
     updates: Array
-    env_steps: Array
     env_params: Any
 
 
@@ -146,11 +118,6 @@ class A2CMetrics:
     grad_norm: Array
     forbidden_actions: Array
     env_steps: Array
-
-
-def global_norm(tree: Any) -> Array:
-    """``()`` Euclidean norm of all leaves of ``tree`` together."""
-    return jnp.sqrt(sum(jnp.sum(jnp.square(x)) for x in jax.tree_util.tree_leaves(tree)))
 
 
 class A2C(Algorithm[A2CState]):
@@ -177,36 +144,30 @@ class A2C(Algorithm[A2CState]):
             cfg.share_parameters,
             cfg.agent_ids and cfg.share_parameters,
         )
-        base = (
-            optax.adam(cfg.learning_rate)
-            if cfg.optimizer == "adam"
-            else optax.rmsprop(cfg.learning_rate, decay=0.99, eps=1e-5)
-        )
-        chain = [optax.clip_by_global_norm(cfg.max_grad_norm)] if cfg.max_grad_norm < INF else []
-        self.optimizer = optax.chain(*chain, base)
+        self.optimizer = make_optimizer(cfg.optimizer, cfg.learning_rate, cfg.max_grad_norm)
+        # A2C's critic reads the observations, so the global state is not recorded
+        self.collector = Collector(env, cfg.num_envs, record_global_state=False)
 
     def memory_bytes(self, n_seeds: int = 1) -> int:
         """Bytes of one rollout's storage for ``n_seeds`` runs (A2C keeps no replay)."""
-        n, d, a = self.env.num_agents, self.obs_dim, self.n_actions
-        per_step = n * (2 * d * 4 + a + 1 + 4 + 4) + 2
-        return per_step * self.config.rollout_length * self.config.num_envs * n_seeds
+        params = jax.eval_shape(self.network.init, jax.random.PRNGKey(0))
+        return self.collector.rollout_bytes(
+            self.sampler(params),
+            self.env.default_params(),
+            self.config.rollout_length,
+            n_seeds=n_seeds,
+        )
 
     # -- contract ----------------------------------------------------------------------------
     def init(self, key: Array, env_params: Any) -> A2CState:
         """A fresh network and optimiser and ``num_envs`` reset environments."""
-        cfg = self.config
-        k_net, k_env, k_state = jax.random.split(key, 3)
+        k_net, k_env, k_loop = jax.random.split(key, 3)
         params = self.network.init(k_net)
-        env_state, timestep = reset_envs(self.env, k_env, env_params, cfg.num_envs)
         return A2CState(
             params=params,
             opt_state=self.optimizer.init(params),
-            env_state=env_state,
-            timestep=timestep,
-            episodes=EpisodeTracker.create(timestep),
-            key=k_state,
+            loop=self.collector.start(k_env, k_loop, env_params),
             updates=jnp.int32(0),
-            env_steps=jnp.int32(0),
             env_params=env_params,
         )
 
@@ -225,38 +186,24 @@ class A2C(Algorithm[A2CState]):
         return act
 
     # -- pieces ------------------------------------------------------------------------------
-    def collect(self, state: A2CState) -> tuple[A2CState, Rollout]:
+    def sampler(self, params: Any) -> Sampler:
+        """The collector's sampling policy: masked samples of the actor, for all environments
+        at once (nothing extra recorded: the loss recomputes log-probabilities and values)."""
+
+        def sample(ts: TimeStep, key: Array, carry: Any) -> tuple[Array, Any, Any]:
+            logits, _ = self.network.apply(params, ts.obs)
+            return MaskedCategorical.create(logits, ts.action_mask).sample(key), (), carry
+
+        return sample
+
+    def collect(self, state: A2CState) -> tuple[A2CState, Transition]:
         """Step every environment ``rollout_length`` times with the sampling policy."""
+        loop, rollout = self.collector.collect(
+            state.loop, self.sampler(state.params), state.env_params, self.config.rollout_length
+        )
+        return dataclasses.replace(state, loop=loop), rollout
 
-        def body(s: A2CState, _: None) -> tuple[A2CState, Rollout]:
-            key, k_act, k_env = jax.random.split(s.key, 3)
-            ts = s.timestep
-            logits, _ = self.network.apply(s.params, ts.obs)
-            actions = MaskedCategorical.create(logits, ts.action_mask).sample(k_act)
-            env_state, nxt = step_envs(self.env, k_env, s.env_state, actions, s.env_params)
-            record = Rollout(
-                obs=ts.obs,
-                mask=ts.action_mask,
-                alive=ts.alive,
-                actions=actions,
-                rewards=nxt.reward,
-                final_obs=nxt.final_obs,
-                terminated=nxt.terminated,
-                done=nxt.done,
-            )
-            s = dataclasses.replace(
-                s,
-                env_state=env_state,
-                timestep=nxt,
-                episodes=s.episodes.update(nxt),
-                key=key,
-                env_steps=s.env_steps + actions.shape[0],
-            )
-            return s, record
-
-        return jax.lax.scan(body, state, None, length=self.config.rollout_length)
-
-    def loss(self, params: Any, rollout: Rollout) -> tuple[Array, tuple[Array, Array, Array]]:
+    def loss(self, params: Any, rollout: Transition) -> tuple[Array, tuple[Array, Array, Array]]:
         """Total loss ``policy + value_coef · value − entropy_coef · entropy`` and its terms.
 
         Advantages and λ-returns are computed from the current critic and held constant.
@@ -276,10 +223,8 @@ class A2C(Algorithm[A2CState]):
         weight = rollout.alive.astype(jnp.float32)
         count = jnp.maximum(jnp.sum(weight), 1.0)
         if cfg.normalize_advantages:
-            mean = jnp.sum(advantages * weight) / count
-            std = jnp.sqrt(jnp.sum(((advantages - mean) ** 2) * weight) / count)
-            advantages = (advantages - mean) / (std + 1e-8)
-        dist = MaskedCategorical.create(logits, rollout.mask)
+            advantages = standardize(advantages, rollout.alive)
+        dist = MaskedCategorical.create(logits, rollout.action_mask)
         log_prob = dist.log_prob(rollout.actions)
         policy_loss = -jnp.sum(log_prob * advantages * weight) / count
         value_loss = jnp.sum(((returns - values) ** 2) * weight) / count
@@ -295,13 +240,13 @@ class A2C(Algorithm[A2CState]):
         )
         updates, opt_state = self.optimizer.update(grads, state.opt_state, state.params)
         params = optax.apply_updates(state.params, updates)
-        bad = forbidden_taken(rollout.actions, rollout.mask, rollout.alive)
-        episodes, episode_metrics = state.episodes.metrics()
+        bad = forbidden_taken(rollout.actions, rollout.action_mask, rollout.alive)
+        loop, episode_metrics = state.loop.take_metrics()
         state = dataclasses.replace(
             state,
             params=params,
             opt_state=opt_state,
-            episodes=episodes,
+            loop=loop,
             updates=state.updates + 1,
         )
         learner = A2CMetrics(
@@ -310,7 +255,7 @@ class A2C(Algorithm[A2CState]):
             entropy=entropy,
             grad_norm=global_norm(grads),
             forbidden_actions=bad,
-            env_steps=state.env_steps,
+            env_steps=state.loop.env_steps,
         )
         return state, Metrics(episode_metrics, learner)
 

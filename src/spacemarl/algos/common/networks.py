@@ -6,6 +6,7 @@ mutate, cross and store by the thousand: a population is simply ``(P, num_params
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import flax.linen as nn
@@ -85,10 +86,11 @@ def output_to_action(output: Array, spec: Space, activation: str) -> Array:
     if isinstance(spec, Discrete):
         return jnp.argmax(output, axis=-1).astype(jnp.int32)
     if isinstance(spec, Box):
+        # scalar or per-dimension bounds (NumPy arrays broadcast against the outputs)
         if activation == "sigmoid":
-            return spec.low + (spec.high - spec.low) * output
+            return jnp.asarray(spec.low + (spec.high - spec.low) * output)
         if activation == "tanh":
-            return spec.low + (spec.high - spec.low) * (output + 1.0) / 2.0
+            return jnp.asarray(spec.low + (spec.high - spec.low) * (output + 1.0) / 2.0)
         return jnp.clip(output, spec.low, spec.high)
     raise TypeError(f"output_to_action: unsupported action spec {spec!r}")
 
@@ -136,3 +138,115 @@ class ActorCritic(nn.Module):
         logits = nn.Dense(self.n_actions, kernel_init=nn.initializers.orthogonal(0.01))(x)
         value = nn.Dense(1)(x)[..., 0]
         return logits, value
+
+
+SQRT2 = math.sqrt(2.0)
+
+
+class OrthoMLP(nn.Module):
+    """Dense layers with orthogonal initialisation and zero biases (PPO/MAPPO practice).
+
+    Hidden kernels are orthogonal with ``hidden_gain`` (√2 suits ReLU and tanh), the output
+    kernel with ``final_gain``: 0.01 for a policy head (the first policy is nearly uniform, or
+    for a Gaussian mean nearly 0), 1 for a value or Q head. Maps ``(…, in_dim)`` to
+    ``(…, out_dim)``; with ``layer_norm`` each hidden pre-activation is layer-normalised.
+
+    Attributes:
+        hidden_sizes: widths of the hidden layers (may be empty: one linear layer).
+        out_dim: output width.
+        activation: ``relu``, ``tanh`` or ``sigmoid`` for the hidden layers.
+        hidden_gain, final_gain: orthogonal-initialiser gains.
+        layer_norm: layer-normalise the hidden pre-activations.
+    """
+
+    hidden_sizes: tuple[int, ...]
+    out_dim: int
+    activation: str = "tanh"
+    hidden_gain: float = SQRT2
+    final_gain: float = 1.0
+    layer_norm: bool = False
+
+    @nn.compact
+    def __call__(self, x: Array) -> Array:
+        """``x (…, in_dim)`` → ``(…, out_dim)``."""
+        if self.activation not in ACTIVATIONS:
+            raise ValueError(
+                f"OrthoMLP.activation = {self.activation!r} is not allowed; expected one of "
+                f"{tuple(ACTIVATIONS)}"
+            )
+        act = ACTIVATIONS[self.activation]
+        zeros = nn.initializers.zeros_init()
+        for width in self.hidden_sizes:
+            x = nn.Dense(
+                width, kernel_init=nn.initializers.orthogonal(self.hidden_gain), bias_init=zeros
+            )(x)
+            if self.layer_norm:
+                x = nn.LayerNorm()(x)
+            x = act(x)
+        return nn.Dense(
+            self.out_dim, kernel_init=nn.initializers.orthogonal(self.final_gain), bias_init=zeros
+        )(x)
+
+
+class ValueMLP(nn.Module):
+    """An :class:`OrthoMLP` with one output, squeezed: ``(…, in_dim)`` → ``(…)`` (a value)."""
+
+    hidden_sizes: tuple[int, ...]
+    activation: str = "tanh"
+    final_gain: float = 1.0
+    layer_norm: bool = False
+
+    @nn.compact
+    def __call__(self, x: Array) -> Array:
+        """``x (…, in_dim)`` → ``(…)``."""
+        mlp = OrthoMLP(
+            self.hidden_sizes,
+            1,
+            self.activation,
+            final_gain=self.final_gain,
+            layer_norm=self.layer_norm,
+        )
+        return mlp(x)[..., 0]
+
+
+class GaussianActor(nn.Module):
+    """A policy network for bounded continuous actions: the mean and log-std of a
+    :class:`~spacemarl.algos.common.distributions.TanhGaussian`.
+
+    The mean comes from an :class:`OrthoMLP` with ``final_gain`` (0.01: the first policy's mean
+    is near the box's centre); ``log_std`` is a state-independent parameter (``state_std``
+    False, PPO's habit) or a second head of the same trunk (SAC's), clipped to
+    ``[log_std_min, log_std_max]`` so the squashed density stays finite.
+
+    Attributes:
+        hidden_sizes, activation: the trunk.
+        action_dim: ``d``.
+        final_gain: gain of the mean head.
+        state_std: a learned head for ``log_std`` instead of one free parameter per dimension.
+        init_log_std: the free parameter's initial value.
+        log_std_min, log_std_max: the clip.
+    """
+
+    hidden_sizes: tuple[int, ...]
+    action_dim: int
+    activation: str = "tanh"
+    final_gain: float = 0.01
+    state_std: bool = False
+    init_log_std: float = 0.0
+    log_std_min: float = -5.0
+    log_std_max: float = 2.0
+
+    @nn.compact
+    def __call__(self, x: Array) -> tuple[Array, Array]:
+        """``x (…, in_dim)`` → ``mean (…, d)``, ``log_std (…, d)``."""
+        out = 2 * self.action_dim if self.state_std else self.action_dim
+        y = OrthoMLP(self.hidden_sizes, out, self.activation, final_gain=self.final_gain)(x)
+        if self.state_std:
+            mean, log_std = y[..., : self.action_dim], y[..., self.action_dim :]
+        else:
+            mean = y
+            free = self.param(
+                "log_std", nn.initializers.constant(self.init_log_std), (self.action_dim,)
+            )
+            log_std = jnp.broadcast_to(free, mean.shape)
+        return mean, jnp.clip(log_std, self.log_std_min, self.log_std_max)
