@@ -10,7 +10,16 @@ from spacemarl.envs.eos import make_eos
 from spacemarl.envs.rover import PRESETS as ROVER_PRESETS
 from spacemarl.envs.rover import heuristic_policy as rover_heuristic
 from spacemarl.envs.rover import make_rover
-from spacemarl.envs.toy import BANDIT_PRESETS, CORRIDOR_PRESETS, make_bandit, make_corridor
+from spacemarl.envs.toy import (
+    BANDIT_PRESETS,
+    CORRIDOR_PRESETS,
+    make_bandit,
+    make_corridor,
+    matrix_game,
+    point_goal,
+    posthumous,
+    two_step,
+)
 
 
 def _rover_frame(env: Any, params: Any, states: Sequence[Any]) -> Any:
@@ -32,6 +41,38 @@ register(
 )
 register("bandit-v0", make_bandit, BANDIT_PRESETS, "single", "one-step bandit, known best arm")
 register("corridor-v0", make_corridor, CORRIDOR_PRESETS, "default", "1-D corridor, known optimum")
+register(
+    "matrix-game-v0",
+    matrix_game.make_matrix_game,
+    matrix_game.PRESETS,
+    "climbing",
+    "one-shot cooperative matrix game (climbing, penalty), known optimum",
+    heuristic=matrix_game.optimal_policy,
+)
+register(
+    "two-step-v0",
+    two_step.make_two_step,
+    two_step.PRESETS,
+    "default",
+    "QMIX paper's two-step game (optimum 8), global and team state",
+    heuristic=two_step.optimal_policy,
+)
+register(
+    "point-goal-v0",
+    point_goal.make_point_goal,
+    point_goal.PRESETS,
+    "single",
+    "continuous points to goals (Box actions), exact optimal return",
+    heuristic=point_goal.optimal_policy,
+)
+register(
+    "posthumous-v0",
+    posthumous.make_posthumous,
+    posthumous.PRESETS,
+    "default",
+    "pioneers decide, die, and the team is paid later: posthumous credit",
+    heuristic=posthumous.optimal_policy,
+)
 
 register(
     "eos-v0",

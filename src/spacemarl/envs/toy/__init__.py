@@ -1,4 +1,6 @@
-"""Tiny known-answer environments for testing learners: a bandit and a corridor."""
+"""Tiny known-answer environments for testing learners: a bandit, a corridor, a cooperative
+matrix game, the QMIX two-step game, a continuous point-to-goal task and a posthumous-credit
+task (each module documents its known optimum)."""
 
 from spacemarl.envs.toy.bandit import PRESETS as BANDIT_PRESETS
 from spacemarl.envs.toy.bandit import BanditEnv, BanditMetrics, BanditParams, make_bandit
