@@ -4,31 +4,35 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import json
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from spacemarl.analysis.claims import find_claim, read_claims
 from spacemarl.experiments import REPRODUCTIONS, rover_rewards
+from spacemarl.experiments.framework import ReproductionOutcome, run_reproduction
 from spacemarl.experiments.training import evaluate_teams, find_policies, load_policies
+
+REPRODUCTION = rover_rewards.REPRODUCTION
 
 
 @pytest.fixture(scope="module")
-def smoke_run(tmp_path_factory: pytest.TempPathFactory) -> rover_rewards.Outcome:
-    return rover_rewards.run(
-        "smoke", tmp_path_factory.mktemp("runs"), progress=False, command=["test"]
+def smoke_run(tmp_path_factory: pytest.TempPathFactory) -> ReproductionOutcome:
+    return run_reproduction(
+        REPRODUCTION, "smoke", tmp_path_factory.mktemp("runs"), progress=False, command=["test"]
     )
 
 
-def test_smoke_run_writes_the_report_folder(smoke_run: rover_rewards.Outcome) -> None:
+def test_smoke_run_writes_the_report_folder(smoke_run: ReproductionOutcome) -> None:
     run_dir = smoke_run.run_dir
     for name in (
         "config.json",
         "report.md",
+        "claims.json",
+        "claims.csv",
         "results/final_paper-fig4.csv",
         "results/curves_random.csv",
-        "results/claims.json",
         "figures/learning_curves_paper-fig4.png",
         "figures/final_G_random.png",
         "figures/best_team.gif",
@@ -43,77 +47,99 @@ def test_smoke_run_writes_the_report_folder(smoke_run: rover_rewards.Outcome) ->
     ):
         assert (run_dir / name).stat().st_size > 0, name
     report = (run_dir / "report.md").read_text()
-    assert report.index("## Provenance") < report.index("## Claims")
+    assert report.index("## Provenance") < report.index("## Setting") < report.index("## Claims")
     assert "the document reports" in report and "git commit" in report and "JAX" in report
+    assert "![best team (" in report and "## Communication-radius sweep" in report
+    assert "## Team-size sweep" in report
     size = rover_rewards.SIZES["smoke"]
     with (run_dir / "results" / "curves_random.csv").open() as handle:
         rows = list(csv.DictReader(handle))
     assert len(rows) == len(rover_rewards.REWARDS) * size.seeds * size.generations
-    claims = json.loads((run_dir / "results" / "claims.json").read_text())
-    assert [(c["preset"], c["claim"]) for c in claims] == [
+    claims = read_claims(run_dir / "claims.json")
+    assert claims == smoke_run.claims
+    assert [(c.labels["preset"], c.statement) for c in claims] == [
         *((p, c) for p in size.presets for c in ("D > G", "G > P", "D > P")),
         ("paper-fig4", "D > G at r_c = 2"),
         ("random", "D > G with 2 rovers"),
         ("random", "D > G with 8 rovers"),
         ("random", "(D/G − 1) grows 2 → 8 rovers"),
     ]
+    assert {c.labels["learner"] for c in claims} == {"ccea"}
+    # the claims the quick claim test asserts are marked, where this size has them
+    assert [(c.labels["preset"], c.statement) for c in claims if c.asserted] == [
+        ("paper-fig4", "D > G"),
+        ("random", "D > G"),
+        ("random", "D > G with 8 rovers"),
+    ]
     # the 8-rover point of the team sweep is the main `random` cell, trained once
     assert not (run_dir / "results" / "random-global-n=8.json").exists()
     assert len(list((run_dir / "results").glob("*-*.json"))) == 6 + 5 + 3
-    assert "## Communication-radius sweep" in report and "## Team-size sweep" in report
+    # D > G is the seed-paired difference of the two cells' final G
+    finals = {
+        r: np.asarray(smoke_run.results[f"random-{r}"]["final"]) for r in ("difference", "global")
+    }
+    claim = find_claim(claims, "D > G", preset="random")
+    assert claim.per_seed == pytest.approx(finals["difference"] - finals["global"])
+    assert claim.estimate == pytest.approx(np.mean(finals["difference"] - finals["global"]))
 
 
 def test_rerun_into_the_same_folder_skips_finished_cells(
-    smoke_run: rover_rewards.Outcome,
+    smoke_run: ReproductionOutcome,
 ) -> None:
-    from spacemarl.runner import run_grid
+    again = run_reproduction(REPRODUCTION, "smoke", run_dir=smoke_run.run_dir, progress=False)
+    assert again.cells_run == [] and len(again.cells_skipped) == 6 + 5 + 3
+    assert again.claims == smoke_run.claims
+    for reward in rover_rewards.REWARDS:
+        key = f"random-{reward}"
+        np.testing.assert_array_equal(again.results[key]["final"], smoke_run.results[key]["final"])
 
-    size = rover_rewards.SIZES["smoke"]
-    results = run_grid(rover_rewards.grid(size), smoke_run.run_dir, progress=False)
-    for reward, finals in smoke_run.finals["random"].items():
-        np.testing.assert_array_equal(results[f"random-{reward}"]["final"], finals)
 
-
-def test_saved_policies_reload_to_the_reported_values(smoke_run: rover_rewards.Outcome) -> None:
+def test_saved_policies_reload_to_the_reported_values(smoke_run: ReproductionOutcome) -> None:
     path = smoke_run.run_dir / "cells" / "random-difference" / "policies" / "random-difference.json"
     assert path in find_policies(smoke_run.run_dir)
     loaded = load_policies(path)
     finals = evaluate_teams(loaded.algo, loaded.params, loaded.teams)
-    np.testing.assert_allclose(finals, smoke_run.finals["random"]["difference"], rtol=1e-5)
+    np.testing.assert_allclose(finals, smoke_run.results["random-difference"]["final"], rtol=1e-5)
 
 
 def test_registry_lists_the_reproduction() -> None:
-    assert REPRODUCTIONS["rover-rewards"] is rover_rewards
+    assert REPRODUCTIONS["rover-rewards"] is REPRODUCTION
+    assert REPRODUCTION.name == "rover-rewards"
     with pytest.raises(ValueError, match="size"):
-        rover_rewards.run("huge", "/nonexistent")
+        run_reproduction(REPRODUCTION, "huge", "/nonexistent")
     with pytest.raises(ValueError, match="backend = 'threads'"):
-        rover_rewards.run("smoke", "/nonexistent", backend="threads")
+        run_reproduction(REPRODUCTION, "smoke", "/nonexistent", backend="threads")
+
+
+# The claims the quick claim test asserts, chosen before it first ran. D > G held in every quick
+# run on both presets (paired 95 % interval above 0). D > P on `random` held in one quick run
+# and not in another that differed only in float summation order, so it is reported in the
+# claims table, not asserted (see docs/seed-fidelity.md). The sweep claims are those that held
+# at the medium size, here at quick budgets (the main cells are shared): D stays above G at a
+# small communication radius and with a smaller team. G's radius trend and the growth of D's
+# relative advantage did not hold at medium (docs/reproductions/rover-rewards.md) and are
+# reported, not asserted.
+ASSERTED_AT_QUICK = {
+    ("paper-fig4", "D > G"),
+    ("random", "D > G"),
+    ("paper-fig4", "D > G at r_c = 1"),
+    ("random", "D > G with 4 rovers"),
+    ("random", "D > G with 8 rovers"),
+}
 
 
 @pytest.mark.claim
 def test_quick_claim_difference_beats_global(tmp_path: Path) -> None:
-    # D > G held in every quick run on both presets (paired 95 % interval above 0). D > P on
-    # `random` held in one quick run and not in another that differed only in float summation
-    # order, so it is reported in the claims table, not asserted (see docs/seed-fidelity.md).
-    outcome = rover_rewards.run("quick", tmp_path, progress=False, command=["test"], gif=False)
-    claims = {(c["preset"], c["claim"]): c for c in outcome.claims}
-    assert outcome.finals["random"]["difference"].shape[0] >= 8
-    for preset in ("paper-fig4", "random"):
-        assert claims[(preset, "D > G")]["ci_low"] > 0, claims[(preset, "D > G")]
-
-    # the sweeps' claims that held at the medium size, at quick budgets (the main cells above
-    # are reused from the same folder): D stays above G at a small communication radius and
-    # with a smaller team. G's radius trend and the growth of D's relative advantage did not
-    # hold at medium (docs/reproductions/rover-rewards.md) and are reported, not asserted.
-    from spacemarl.experiments.rover_sweeps import analyse_radius, analyse_team
-    from spacemarl.runner import run_grid
-
-    size = dataclasses.replace(
-        rover_rewards.SIZES["quick"], radii=(1.0, float("inf")), team_sizes=(4, 8)
+    quick = dataclasses.replace(
+        rover_rewards.SIZES["quick"], radii=(1.0, float("inf")), team_sizes=(4, 8), gif=False
     )
-    results = run_grid(rover_rewards.grid(size), outcome.run_dir, progress=False)
-    _, radius, _ = analyse_radius(results, size.radius_preset, size.radii, outcome.run_dir)
-    _, team, _ = analyse_team(results, size.team_preset, size.team_sizes, outcome.run_dir)
-    swept = {c["claim"]: c for c in radius + team}
-    for claim in ("D > G at r_c = 1", "D > G with 4 rovers", "D > G with 8 rovers"):
-        assert swept[claim]["ci_low"] > 0, swept[claim]
+    outcome = run_reproduction(
+        REPRODUCTION.with_size("quick", quick), "quick", tmp_path, progress=False, command=["test"]
+    )
+    assert {(c.labels["preset"], c.statement) for c in outcome.claims if c.asserted} == (
+        ASSERTED_AT_QUICK
+    )
+    assert len(outcome.results["random-difference"]["final"]) >= 8
+    for preset, statement in sorted(ASSERTED_AT_QUICK):
+        claim = find_claim(outcome.claims, statement, preset=preset, learner="ccea")
+        assert claim.holds, claim

@@ -69,8 +69,10 @@ def test_radius_claims_follow_the_made_up_numbers(tmp_path: Path) -> None:
     }
     (tmp_path / "figures").mkdir()
     (tmp_path / "results").mkdir()
-    figures, claims, lines = analyse_radius(results, "paper-fig4", radii, tmp_path)
-    by_claim = {c["claim"]: c for c in claims}
+    figures, claims, section = analyse_radius(
+        results, "paper-fig4", radii, tmp_path, labels={"learner": "ccea"}
+    )
+    by_claim = {c.statement: c for c in claims}
     assert set(by_claim) == {
         "D > G at r_c = 1",
         "D > G at r_c = 4",
@@ -79,14 +81,24 @@ def test_radius_claims_follow_the_made_up_numbers(tmp_path: Path) -> None:
         "G's drop ∞→4 > D's drop ∞→1",
         "P(∞) = P(1)",
     }
-    assert by_claim["D > G at r_c = 1"]["mean_difference"] == pytest.approx(4.0)
-    assert by_claim["D > G at r_c = 4"]["mean_difference"] == pytest.approx(5.5)
-    assert by_claim["G(∞) > G(4)"]["mean_difference"] == pytest.approx(4.0)
-    assert by_claim["G(1) > G(4)"]["mean_difference"] == pytest.approx(1.0)
-    assert by_claim["G's drop ∞→4 > D's drop ∞→1"]["mean_difference"] == pytest.approx(3.0)
-    assert all(c["holds"] for c in claims)  # P is exactly flat: its interval is [0, 0]
+    # the per-seed offsets cancel in every difference: each interval is a point
+    expected = {
+        "D > G at r_c = 1": 4.0,  # 11 − 7
+        "D > G at r_c = 4": 5.5,  # 11.5 − 6
+        "G(∞) > G(4)": 4.0,  # 10 − 6
+        "G(1) > G(4)": 1.0,  # 7 − 6
+        "G's drop ∞→4 > D's drop ∞→1": 3.0,  # (10 − 6) − (12 − 11)
+        "P(∞) = P(1)": 0.0,  # 5 − 5
+    }
+    for statement, value in expected.items():
+        claim = by_claim[statement]
+        assert (claim.estimate, claim.ci_low, claim.ci_high) == pytest.approx((value,) * 3)
+        assert claim.labels == {"preset": "paper-fig4", "learner": "ccea"}
+    assert by_claim["P(∞) = P(1)"].rule.test == "contains"
+    assert all(c.holds for c in claims)  # P is exactly flat: its interval [0, 0] contains 0
     assert figures[next(iter(figures))].stat().st_size > 0
-    assert any("| 4 |" in line for line in lines)
+    assert section.title == "Communication-radius sweep (`paper-fig4`)"
+    assert any(line.startswith("| 4 |") for line in section.lines)
     assert (tmp_path / "results" / "radius_sweep_paper-fig4.csv").read_text().count("\n") == (
         1 + 4 * 3 * SEEDS
     )
@@ -103,13 +115,16 @@ def test_team_claims_and_the_growth_of_the_relative_gain(tmp_path: Path) -> None
     }
     (tmp_path / "figures").mkdir()
     (tmp_path / "results").mkdir()
-    _, claims, _ = analyse_team(results, "random", sizes, tmp_path)
-    by_claim = {c["claim"]: c for c in claims}
-    assert by_claim["D > G with 4 rovers"]["mean_difference"] == pytest.approx(2.0)
-    assert by_claim["D > G with 16 rovers"]["mean_difference"] == pytest.approx(10.0)
+    _, claims, section = analyse_team(results, "random", sizes, tmp_path)
+    by_claim = {c.statement: c for c in claims}
+    assert by_claim["D > G with 4 rovers"].estimate == pytest.approx(2.0)
+    assert by_claim["D > G with 16 rovers"].estimate == pytest.approx(10.0)
+    # relative improvement of the means: 100 · (20 − 10) / 10
+    assert by_claim["D > G with 16 rovers"].relative_pct == pytest.approx(100.0)
     growth = by_claim["(D/G − 1) grows 4 → 16 rovers"]
-    assert growth["mean_difference"] == pytest.approx(1.0 - 0.2)  # (20/10 − 1) − (12/10 − 1)
-    assert growth["holds"]
+    assert growth.estimate == pytest.approx(1.0 - 0.2)  # (20/10 − 1) − (12/10 − 1)
+    assert growth.holds and growth.n_seeds == SEEDS
+    assert any(line.startswith("| 16 | 10.00 | 8.00 | 20.00 | +10.00") for line in section.lines)
 
 
 def test_relative_gain_growth_is_not_claimed_without_growth() -> None:

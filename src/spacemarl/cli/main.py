@@ -203,7 +203,25 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
             f"reproduce: unknown reproduction {args.name!r}; available: {sorted(REPRODUCTIONS)}"
         )
     size = "quick" if args.quick else args.size
-    module = REPRODUCTIONS[args.name]
+    from spacemarl.experiments.framework import Reproduction, run_reproduction
+
+    entry = REPRODUCTIONS[args.name]
+    if isinstance(entry, Reproduction):
+        from spacemarl.analysis.claims import claims_markdown
+
+        done = run_reproduction(
+            entry,
+            size,
+            args.out,
+            backend=args.backend,
+            workers=args.workers,
+            progress=not args.no_progress,
+            command=sys.argv,
+        )
+        print(f"report: {done.report}")
+        print("\n".join(claims_markdown(done.claims)))
+        return 0
+    module = entry  # not yet on the framework: the module's own run()
     placement: dict[str, Any] = {}
     if args.backend != "inprocess" or args.workers is not None:
         import inspect

@@ -1,20 +1,24 @@
-"""Reproduction ``rover-rewards`` (seed 000, Fig. 11 at full observability): CCEA with G, P, D.
+"""Reproduction ``rover-rewards`` (seed 000, Fig. 11 at full observability): G, P and D.
 
 The document reports final system performance D > T(G) > P at full observability, and (for the
-papers it builds on) D beating G by up to 400 %. This module trains CCEA teams with each reward
-on the same seeds, evaluates every champion team on the same fixed evaluation keys, and writes
-a report folder with learning curves, final-G figures, a GIF of the best team, the trained
-policies and a claims table with paired-seed bootstrap intervals — for two settings: the
-document's Fig. 4 layout (``paper-fig4``) and the ``random`` preset, where POIs of values 1–10
-are redrawn every episode and rovers that start together compete for the same POIs (the
-congestion in which a local reward misleads).
+papers it builds on) D beating G by up to 400 %. This reproduction trains CCEA teams with each
+reward on the same seeds, evaluates every champion team on the same fixed evaluation keys, and
+reports learning curves, final-G figures, a GIF of the best team, the trained policies and the
+claims with paired-seed bootstrap intervals — for two settings: the document's Fig. 4 layout
+(``paper-fig4``) and the ``random`` preset, where POIs of values 1–10 are redrawn every episode
+and rovers that start together compete for the same POIs (the congestion in which a local
+reward misleads). From ``smoke`` on (not at ``quick``, the demo) it adds the
+communication-radius and team-size sweeps of :mod:`spacemarl.experiments.rover_sweeps`.
+
+It runs on the reproduction framework (:mod:`spacemarl.experiments.framework`): this module
+supplies its sizes, its cells (:func:`grid`) and its analysis (:func:`analyse`).
 """
 
 from __future__ import annotations
 
-import json
-import time
-from dataclasses import asdict, dataclass, field
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -22,24 +26,46 @@ import numpy as np
 
 from spacemarl.algos.ccea import CCEAConfig
 from spacemarl.analysis import plots
-from spacemarl.analysis.provenance import provenance_markdown
-from spacemarl.analysis.report import paired_claim, write_csv
+from spacemarl.analysis.claims import Claim
+from spacemarl.analysis.report import write_csv
 from spacemarl.analysis.stats import bootstrap_ci, iqm
 from spacemarl.credit.structures import SHORT_NAMES
 from spacemarl.envs.rover.render import render_episode
 from spacemarl.experiments.cells import training_cell
-from spacemarl.experiments.rover_sweeps import analyse_radius, analyse_team, cell_key, sweep_cells
-from spacemarl.experiments.runs import begin_run
+from spacemarl.experiments.framework import Analysis, Reproduction, ResultsByKey, Section
+from spacemarl.experiments.rover_sweeps import (
+    BEATS,
+    QUANTITY,
+    analyse_radius,
+    analyse_team,
+    cell_key,
+    sweep_cells,
+)
 from spacemarl.experiments.training import TrainSpec, load_policies, record_team
-from spacemarl.runner import Cell, run_grid
-from spacemarl.storage import write_text_atomic
+from spacemarl.runner import Cell
 
 NAME = "rover-rewards"
 REWARDS: tuple[str, ...] = ("global", "local", "difference")
+LEARNER = "ccea"
+# (better, worse, what the document reports); each holds when the 95 % interval of the
+# seed-paired difference of final G lies above 0 (rule BEATS, fixed before any run)
 CLAIMS: tuple[tuple[str, str, str], ...] = (
     ("difference", "global", "D > T(G) at full observability (Fig. 11)"),
     ("global", "local", "T(G) > P at full observability (Fig. 11)"),
     ("difference", "local", "D > P at full observability (Fig. 11)"),
+)
+# The claims the quick claim test asserts (preset, learner, statement), chosen before it first
+# ran: D > G is the only main claim that held in every quick run; the sweep claims are those
+# that held at the medium size (docs/reproductions/rover-rewards.md). Every other claim is
+# reported only.
+ASSERTED: frozenset[tuple[str, str, str]] = frozenset(
+    {
+        ("paper-fig4", LEARNER, "D > G"),
+        ("random", LEARNER, "D > G"),
+        ("paper-fig4", LEARNER, "D > G at r_c = 1"),
+        ("random", LEARNER, "D > G with 4 rovers"),
+        ("random", LEARNER, "D > G with 8 rovers"),
+    }
 )
 
 
@@ -58,6 +84,7 @@ class Size:
     radius_preset: str = "paper-fig4"
     team_sizes: tuple[int, ...] = ()  # rovers per team of the team-size sweep
     team_preset: str = "random"
+    gif: bool = True  # render the best team's evaluation episode
 
 
 INF = float("inf")
@@ -91,16 +118,6 @@ SIZES: dict[str, Size] = {
         team_sizes=(4, 8, 16, 32),
     ),
 }
-
-
-@dataclass
-class Outcome:
-    """What a run produced: final evaluation G and curves per preset and reward, the claims."""
-
-    run_dir: Path
-    finals: dict[str, dict[str, np.ndarray]]  # preset -> reward -> (seeds,)
-    curves: dict[str, dict[str, np.ndarray]]  # preset -> reward -> (seeds, generations)
-    claims: list[dict[str, Any]]  # one row per preset and claim
 
 
 def spec_for(size: Size, preset: str, reward: str, overrides: dict[str, Any]) -> TrainSpec:
@@ -140,94 +157,88 @@ def grid(size: Size) -> list[Cell]:
     return list(cells.values())
 
 
-def claims_table(finals: dict[str, np.ndarray], preset: str, seed: int = 0) -> list[dict[str, Any]]:
-    """The document's claims against what was measured on ``preset`` (paired by seed)."""
+def main_claims(finals: Mapping[str, np.ndarray], preset: str) -> list[Claim]:
+    """The document's claims on ``preset``: every pair of :data:`CLAIMS`, paired by seed.
+
+    Args:
+        finals: reward -> ``(n_seeds,)`` final G of the same seeds.
+        preset: the preset (a label of every claim).
+    """
     return [
-        paired_claim(
+        Claim.paired(
             finals[better],
             finals[worse],
-            claim=f"{SHORT_NAMES[better]} > {SHORT_NAMES[worse]}",
-            document=document,
-            seed=seed,
-            preset=preset,
+            f"{SHORT_NAMES[better]} > {SHORT_NAMES[worse]}",
+            document,
+            quantity=QUANTITY,
+            rule=BEATS,
+            labels={"preset": preset, "learner": LEARNER},
         )
         for better, worse, document in CLAIMS
     ]
 
 
-def run(
-    size_name: str = "quick",
-    out_root: str | Path = "runs",
-    *,
-    progress: bool = True,
-    command: list[str] | None = None,
-    gif: bool = True,
-    backend: str = "inprocess",
-    workers: int | None = None,
-) -> Outcome:
-    """Run the reproduction at ``size_name`` and write ``<out_root>/rover-rewards/<timestamp>/``.
+def mark_asserted(claims: list[Claim]) -> list[Claim]:
+    """``claims`` with ``asserted`` set on exactly those of :data:`ASSERTED`."""
+    return [
+        dataclasses.replace(
+            c,
+            asserted=(c.labels.get("preset", ""), c.labels.get("learner", ""), c.statement)
+            in ASSERTED,
+        )
+        for c in claims
+    ]
 
-    Every cell goes through :func:`spacemarl.runner.run_grid` on ``backend`` (``inprocess``,
-    ``pool`` or ``ray``); its result lands in ``results/<key>.json`` and its policies under
-    ``cells/<key>/policies/``.
+
+def analyse(results: ResultsByKey, size: Size, run_dir: Path) -> Analysis:
+    """Claims, figures and report sections of a run from every cell's result.
+
+    Writes ``results/final_<preset>.csv`` and ``results/curves_<preset>.csv``, the figures
+    under ``figures/`` and, with ``size.gif``, ``figures/best_team.gif`` (the cell and seed with
+    the highest final G, replayed on its first evaluation episode).
     """
-    size, run_dir, info = begin_run(
-        NAME, SIZES, size_name, out_root, command=command, backend=backend
-    )
-    cells = grid(size)
-    config = {
-        "name": NAME,
-        "size": size_name,
-        "settings": asdict(size),
-        "cells": [cell.to_json() for cell in cells],
-        "provenance": info,
-    }
-    write_text_atomic(run_dir / "config.json", json.dumps(config, indent=2))
-
-    started = time.perf_counter()
-    results = run_grid(cells, run_dir, backend=backend, workers=workers, progress=progress)
-    elapsed = time.perf_counter() - started
-
     finals: dict[str, dict[str, np.ndarray]] = {}
-    curves: dict[str, dict[str, np.ndarray]] = {}
     figures: dict[str, Path] = {}
-    claims: list[dict[str, Any]] = []
+    claims: list[Claim] = []
     for preset in size.presets:
         keys = {reward: cell_key(preset, reward, {}) for reward in REWARDS}
         finals[preset] = {r: np.asarray(results[k]["final"]) for r, k in keys.items()}
-        curves[preset] = {r: np.asarray(results[k]["champion"]) for r, k in keys.items()}
+        curves = {r: np.asarray(results[k]["champion"]) for r, k in keys.items()}
         mean_team = {r: np.asarray(results[k]["mean_team"]) for r, k in keys.items()}
-        _write_results(run_dir, preset, finals[preset], curves[preset], mean_team)
-        figures.update(_figures(run_dir, preset, finals[preset], curves[preset], size))
-        claims += claims_table(finals[preset], preset)
-    sweep_lines: list[str] = []
+        _write_results(run_dir, preset, finals[preset], curves, mean_team)
+        figures.update(_figures(run_dir, preset, finals[preset], curves, size))
+        claims += main_claims(finals[preset], preset)
+    sections = [_setting(size), _finals_section(finals)]
+    learner = {"learner": LEARNER}
     if size.radii:
-        figs, rows, lines = analyse_radius(results, size.radius_preset, size.radii, run_dir)
+        figs, rows, section = analyse_radius(
+            results, size.radius_preset, size.radii, run_dir, labels=learner
+        )
         figures.update(figs)
         claims += rows
-        sweep_lines += lines
+        sections.append(section)
     if size.team_sizes:
-        figs, rows, lines = analyse_team(results, size.team_preset, size.team_sizes, run_dir)
+        figs, rows, section = analyse_team(
+            results, size.team_preset, size.team_sizes, run_dir, labels=learner
+        )
         figures.update(figs)
         claims += rows
-        sweep_lines += lines
+        sections.append(section)
+    if size.gif:
+        figures.update(_best_team_gif(results, run_dir))
+    return Analysis(mark_asserted(claims), figures, sections)
 
-    if gif:
-        best = max(
-            (c.key for c in cells),
-            key=lambda k: (max(results[k]["final"]), k),
-        )
-        loaded = load_policies(run_dir / "cells" / best / results[best]["policies"])
-        seed = int(np.argmax(results[best]["final"]))
-        states = record_team(loaded.algo, loaded.params, loaded.teams[seed])
-        path = run_dir / "figures" / "best_team.gif"
-        figures[f"best team ({best}, seed {seed})"] = Path(
-            render_episode(loaded.env, loaded.params, states, str(path))
-        )
-    write_text_atomic(run_dir / "results" / "claims.json", json.dumps(claims, indent=2))
-    report = _report(info, size_name, size, finals, claims, figures, run_dir, elapsed, sweep_lines)
-    write_text_atomic(run_dir / "report.md", report)
-    return Outcome(run_dir, finals, curves, claims)
+
+def _best_team_gif(results: ResultsByKey, run_dir: Path) -> dict[str, Path]:
+    """Render the team with the highest final G of any cell (ties: the larger key)."""
+    best = max(results, key=lambda k: (max(results[k]["final"]), k))
+    loaded = load_policies(run_dir / "cells" / best / results[best]["policies"])
+    seed = int(np.argmax(results[best]["final"]))
+    states = record_team(loaded.algo, loaded.params, loaded.teams[seed])
+    path = render_episode(
+        loaded.env, loaded.params, states, str(run_dir / "figures" / "best_team.gif")
+    )
+    return {f"best team ({best}, seed {seed})": Path(path)}
 
 
 def _write_results(
@@ -266,7 +277,6 @@ def _figures(
     size: Size,
 ) -> dict[str, Path]:
     fig_dir = run_dir / "figures"
-    fig_dir.mkdir(parents=True, exist_ok=True)
     generations = np.arange(1, size.generations + 1)
     return {
         f"learning curves, {preset}": plots.learning_curves(
@@ -286,33 +296,25 @@ def _figures(
     }
 
 
-def _report(
-    info: dict[str, Any],
-    size_name: str,
-    size: Size,
-    finals: dict[str, dict[str, np.ndarray]],
-    claims: list[dict[str, Any]],
-    figures: dict[str, Path],
-    run_dir: Path,
-    elapsed: float,
-    sweep_lines: list[str],
-) -> str:
+def _setting(size: Size) -> Section:
     presets = ", ".join(f"`{p}`" for p in size.presets)
-    lines = [f"# {NAME} — CCEA with G, P and D on the rover domain ({size_name})", ""]
-    lines.append(provenance_markdown(info))
-    lines += [
-        "## Setting",
-        "",
-        f"- presets {presets} {size.overrides or ''}; {size.seeds} seeds (the same for every "
-        f"reward), population {size.population} per rover, {size.generations} generations",
-        "- `paper-fig4` is the document's Fig. 4 layout; `random` redraws POIs of value 1–10 "
-        "every episode, so rovers that start together compete for the same POIs (congestion)",
-        f"- evaluation: the champion team (each population's best network), greedy, on "
-        f"{size.eval_episodes} fixed evaluation episodes shared by every method",
-        f"- wall-clock for training all cells: {elapsed:.1f} s",
-        "",
-        "## Final system objective G",
-        "",
+    return Section(
+        "Setting",
+        [
+            f"- presets {presets} {size.overrides or ''}; {size.seeds} seeds (the same for "
+            f"every reward), CCEA with population {size.population} per rover, "
+            f"{size.generations} generations",
+            "- `paper-fig4` is the document's Fig. 4 layout; `random` redraws POIs of value "
+            "1–10 every episode, so rovers that start together compete for the same POIs "
+            "(congestion)",
+            f"- evaluation: the champion team (each population's best network), greedy, on "
+            f"{size.eval_episodes} fixed evaluation episodes shared by every method",
+        ],
+    )
+
+
+def _finals_section(finals: dict[str, dict[str, np.ndarray]]) -> Section:
+    lines = [
         "| preset | reward | IQM | 95 % CI of the IQM | mean | seeds |",
         "| --- | --- | --- | --- | --- | --- |",
     ]
@@ -325,45 +327,17 @@ def _report(
             )
     lines += [
         "",
-        "## Claims: the document reports / we measured",
-        "",
-        "| preset | claim | the document reports | we measured (IQM) "
-        "| paired difference (mean, 95 % CI) | relative | holds |",
-        "| --- | --- | --- | --- | --- | --- | --- |",
+        "The papers behind seed 000 report D beating G by up to 400 % with larger teams and "
+        "restricted communication; this run's relative figures are in the claims table. Per "
+        "seed and per generation: `results/final_<preset>.csv`, `results/curves_<preset>.csv`.",
     ]
-    for row in claims:
-        lines.append(
-            f"| {row['preset']} | {row['claim']} | {row['document']} "
-            f"| {row['better_iqm']:.3f} vs {row['worse_iqm']:.3f} "
-            f"| {row['mean_difference']:+.3f} [{row['ci_low']:+.3f}, {row['ci_high']:+.3f}] "
-            f"| {_percent(row['relative_improvement_pct'])} | {'yes' if row['holds'] else 'no'} |"
-        )
-    lines += [
-        "",
-        "A claim holds when the 95 % bootstrap interval of the seed-paired difference "
-        'lies above 0 (for "P(∞) = P(r)": when it contains 0). The papers behind seed 000 '
-        "report D beating G by up to 400 % with larger teams and restricted communication; "
-        "this run's relative figures are in the table.",
-        "",
-        *sweep_lines,
-        "## Figures",
-        "",
-    ]
-    for title, path in figures.items():
-        lines += [f"![{title}]({path.relative_to(run_dir).as_posix()})", ""]
-    lines += [
-        "## Files",
-        "",
-        "- `config.json` — settings of every cell and the provenance",
-        "- `results/final_<preset>.csv`, `results/curves_<preset>.csv`, `results/claims.json`",
-        "- `results/<cell>.json` — every cell's result (the runner skips finished cells)",
-        "- `cells/<cell>/policies/<cell>.msgpack` + `.json` — the champion teams of every seed "
-        "(`spacemarl eval`, `spacemarl render`)",
-        "",
-    ]
-    return "\n".join(lines)
+    return Section("Final system objective G", lines)
 
 
-def _percent(value: float) -> str:
-    """``+12.3 %``, or ``—`` where a relative figure does not apply (NaN)."""
-    return "—" if np.isnan(value) else f"{value:+.1f} %"
+REPRODUCTION: Reproduction[Size] = Reproduction(
+    name=NAME,
+    title="G, P and D on the rover domain",
+    sizes=SIZES,
+    cells=grid,
+    analyse=analyse,
+)

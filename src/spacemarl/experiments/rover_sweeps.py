@@ -23,16 +23,23 @@ from typing import Any
 import numpy as np
 
 from spacemarl.analysis import plots
-from spacemarl.analysis.report import format_ci, markdown_table, paired_claim, write_csv
+from spacemarl.analysis.claims import Claim, Rule
+from spacemarl.analysis.report import format_ci, markdown_table, write_csv
 from spacemarl.analysis.stats import bootstrap_ci, iqm
 from spacemarl.credit.structures import SHORT_NAMES
 from spacemarl.envs.rover.presets import preset_settings
 from spacemarl.experiments.cells import training_cell
+from spacemarl.experiments.framework import Section
 from spacemarl.experiments.training import TrainSpec
 from spacemarl.runner import Cell
 
 RADIUS_REWARDS: tuple[str, ...] = ("global", "local", "difference", "difference_po")
 TEAM_REWARDS: tuple[str, ...] = ("global", "local", "difference")
+QUANTITY = "final G on the fixed evaluation episodes"
+# the decision rules, fixed before any run: a difference holds when its 95 % interval lies
+# above 0; "P is flat" holds when the interval of P(∞) − P(smallest) contains 0
+BEATS = Rule.above(0.0)
+FLAT = Rule.contains(0.0)
 SpecFor = Callable[[str, str, dict[str, Any]], TrainSpec]
 
 
@@ -97,15 +104,18 @@ def analyse_radius(
     preset: str,
     radii: Sequence[float],
     run_dir: Path,
-) -> tuple[dict[str, Path], list[dict[str, Any]], list[str]]:
-    """Figure, claims rows and report lines of the radius sweep.
+    labels: Mapping[str, str] | None = None,
+) -> tuple[dict[str, Path], list[Claim], Section]:
+    """Figure, claims and report section of the radius sweep.
 
     The claims, each paired by seed (the same seeds train every cell):
     D > G at every finite radius; G loses performance from r_c = ∞ to the middle radius of the
     sweep; G recovers from the middle radius to the smallest; P is flat (the interval of
     P(∞) − P(smallest) contains 0); D is robust (its drop from ∞ to the smallest radius is
-    smaller than G's drop from ∞ to the middle radius).
+    smaller than G's drop from ∞ to the middle radius). Every claim carries ``labels`` and
+    ``preset``.
     """
+    where = {"preset": preset, **(labels or {})}
     radii = sorted(radii)
     finals = _finals(results, preset, RADIUS_REWARDS, [radius_overrides(r) for r in radii])
     finite = [r for r in radii if not math.isinf(r)]
@@ -132,12 +142,14 @@ def analyse_radius(
     g, p, d = finals["global"], finals["local"], finals["difference"]
     i_inf, i_small, i_mid = len(radii) - 1, 0, (len(radii) - 1) // 2
     claims = [
-        paired_claim(
+        Claim.paired(
             d[i],
             g[i],
-            claim=f"D > G at r_c = {radii[i]:g}",
-            document="D stays above T(G) under restricted communication (Fig. 11)",
-            preset=preset,
+            f"D > G at r_c = {radii[i]:g}",
+            "D stays above T(G) under restricted communication (Fig. 11)",
+            quantity=QUANTITY,
+            rule=BEATS,
+            labels=where,
         )
         for i in range(len(radii))
         if not math.isinf(radii[i])
@@ -145,34 +157,43 @@ def analyse_radius(
     if len(radii) >= 3 and math.isinf(radii[-1]):
         mid, small = f"{radii[i_mid]:g}", f"{radii[i_small]:g}"
         claims += [
-            paired_claim(
+            Claim.paired(
                 g[i_inf],
                 g[i_mid],
-                claim=f"G(∞) > G({mid})",
-                document="T(G) loses performance as the radius shrinks (Fig. 11)",
-                preset=preset,
+                f"G(∞) > G({mid})",
+                "T(G) loses performance as the radius shrinks (Fig. 11)",
+                quantity=QUANTITY,
+                rule=BEATS,
+                labels=where,
             ),
-            paired_claim(
+            Claim.paired(
                 g[i_small],
                 g[i_mid],
-                claim=f"G({small}) > G({mid})",
-                document="T(G) recovers slightly at very small radii (Fig. 11)",
-                preset=preset,
+                f"G({small}) > G({mid})",
+                "T(G) recovers slightly at very small radii (Fig. 11)",
+                quantity=QUANTITY,
+                rule=BEATS,
+                labels=where,
             ),
-            paired_claim(
+            Claim.paired(
                 g[i_inf] - g[i_mid],
                 d[i_inf] - d[i_small],
-                claim=f"G's drop ∞→{mid} > D's drop ∞→{small}",
-                document="D is robust to a reduced communication radius (Fig. 11)",
-                preset=preset,
+                f"G's drop ∞→{mid} > D's drop ∞→{small}",
+                "D is robust to a reduced communication radius (Fig. 11)",
+                quantity=f"drop of {QUANTITY}",
+                rule=BEATS,
+                labels=where,
+            ),
+            Claim.paired(
+                p[i_inf],
+                p[i_small],
+                f"P(∞) = P({small})",
+                "P is flat (Fig. 11)",
+                quantity=QUANTITY,
+                rule=FLAT,
+                labels=where,
             ),
         ]
-        flat = paired_claim(
-            p[i_inf], p[i_small], claim=f"P(∞) = P({small})", document="P is flat (Fig. 11)"
-        )
-        flat["holds"] = bool(flat["ci_low"] <= 0.0 <= flat["ci_high"])
-        flat["preset"] = preset
-        claims.append(flat)
     header = ["r_c", *(f"{SHORT_NAMES[r]} IQM [95 % CI]" for r in RADIUS_REWARDS)]
     rows = []
     for i, r in enumerate(radii):
@@ -181,8 +202,15 @@ def analyse_radius(
             low, high = bootstrap_ci(finals[reward][i])
             cells.append(f"{iqm(finals[reward][i]):.2f} [{float(low):.2f}, {float(high):.2f}]")
         rows.append([f"{r:g}", *cells])
-    lines = [f"## Communication-radius sweep (`{preset}`)", "", *markdown_table(header, rows), ""]
-    return {f"final G vs radius, {preset}": figure}, claims, lines
+    section = Section(
+        f"Communication-radius sweep (`{preset}`)",
+        [
+            *markdown_table(header, rows),
+            "",
+            f"Per seed: `results/radius_sweep_{preset}.csv`.",
+        ],
+    )
+    return {f"final G vs radius, {preset}": figure}, claims, section
 
 
 def analyse_team(
@@ -191,13 +219,16 @@ def analyse_team(
     team_sizes: Sequence[int],
     run_dir: Path,
     seed: int = 0,
-) -> tuple[dict[str, Path], list[dict[str, Any]], list[str]]:
-    """Figure, claims rows and report lines of the team-size sweep.
+    labels: Mapping[str, str] | None = None,
+) -> tuple[dict[str, Path], list[Claim], Section]:
+    """Figure, claims and report section of the team-size sweep.
 
     Claims: D > G at every team size (paired by seed), and D's relative advantage over G grows
     from the smallest to the largest team — a bootstrap (seeds resampled independently within
-    each size) of ``(D/G − 1)(largest) − (D/G − 1)(smallest)`` of the means, above 0.
+    each size) of ``(D/G − 1)(largest) − (D/G − 1)(smallest)`` of the means, above 0. Every
+    claim carries ``labels`` and ``preset``.
     """
+    where = {"preset": preset, **(labels or {})}
     sizes = sorted(team_sizes)
     finals = _finals(results, preset, TEAM_REWARDS, [team_overrides(preset, n) for n in sizes])
     figure = plots.sweep_plot(
@@ -221,43 +252,55 @@ def analyse_team(
     )
     g, d = finals["global"], finals["difference"]
     claims = [
-        paired_claim(
+        Claim.paired(
             d[i],
             g[i],
-            claim=f"D > G with {n} rovers",
-            document="D beats T(G) (up to 400 % with larger teams)",
-            preset=preset,
+            f"D > G with {n} rovers",
+            "D beats T(G) (up to 400 % with larger teams)",
+            quantity=QUANTITY,
+            rule=BEATS,
+            labels=where,
         )
         for i, n in enumerate(sizes)
     ]
-    if len(sizes) >= 2:
-        growth, low, high = relative_gain_growth(d[0], g[0], d[-1], g[-1], seed=seed)
-        claims.append(
-            {
-                "preset": preset,
-                "claim": f"(D/G − 1) grows {sizes[0]} → {sizes[-1]} rovers",
-                "document": "D's advantage over G grows with the number of rovers",
-                "better_iqm": float(np.mean(d[-1]) / np.mean(g[-1]) - 1.0),
-                "worse_iqm": float(np.mean(d[0]) / np.mean(g[0]) - 1.0),
-                "mean_difference": growth,
-                "ci_low": low,
-                "ci_high": high,
-                "relative_improvement_pct": float("nan"),
-                "holds": bool(low > 0.0),
-                "n_seeds": int(g.shape[1]),
-            }
-        )
     header = ["rovers", *(f"{SHORT_NAMES[r]} IQM" for r in TEAM_REWARDS), "D − G (mean, 95 % CI)"]
     rows = []
     for i, n in enumerate(sizes):
         claim = claims[i]
-        diff = format_ci(claim["mean_difference"], claim["ci_low"], claim["ci_high"], 2)
-        rel = claim["relative_improvement_pct"]
-        rows.append(
-            [n, *(f"{iqm(finals[r][i]):.2f}" for r in TEAM_REWARDS), f"{diff} ({rel:+.0f} %)"]
+        diff = format_ci(*_measured(claim), 2)
+        rel = "—" if claim.relative_pct is None else f"{claim.relative_pct:+.0f} %"
+        rows.append([n, *(f"{iqm(finals[r][i]):.2f}" for r in TEAM_REWARDS), f"{diff} ({rel})"])
+    if len(sizes) >= 2:
+        growth, low, high = relative_gain_growth(d[0], g[0], d[-1], g[-1], seed=seed)
+        small = float(np.mean(d[0]) / np.mean(g[0]) - 1.0)
+        large = float(np.mean(d[-1]) / np.mean(g[-1]) - 1.0)
+        claims.append(
+            Claim.from_interval(
+                f"(D/G − 1) grows {sizes[0]} → {sizes[-1]} rovers",
+                "D's advantage over G grows with the number of rovers",
+                statistic=f"D/G − 1 of the seed means of {QUANTITY}: {large:.3f} with "
+                f"{sizes[-1]} rovers minus {small:.3f} with {sizes[0]}; 2000 bootstrap "
+                "resamples of the seeds within each size",
+                estimate=growth,
+                ci_low=low,
+                ci_high=high,
+                rule=BEATS,
+                n_seeds=int(g.shape[1]),
+                labels=where,
+            )
         )
-    lines = [f"## Team-size sweep (`{preset}`)", "", *markdown_table(header, rows), ""]
-    return {f"final G vs team size, {preset}": figure}, claims, lines
+    section = Section(
+        f"Team-size sweep (`{preset}`)",
+        [*markdown_table(header, rows), "", f"Per seed: `results/team_sweep_{preset}.csv`."],
+    )
+    return {f"final G vs team size, {preset}": figure}, claims, section
+
+
+def _measured(claim: Claim) -> tuple[float, float, float]:
+    """``(estimate, ci_low, ci_high)`` of a measured claim."""
+    if claim.estimate is None or claim.ci_low is None or claim.ci_high is None:
+        raise ValueError(f"claim {claim.statement!r} was not measured")
+    return claim.estimate, claim.ci_low, claim.ci_high
 
 
 def relative_gain_growth(
