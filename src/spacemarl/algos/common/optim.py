@@ -6,7 +6,8 @@ optimiser here, so that Adam's and RMSprop's settings, the clip and the schedule
 thing in every learner:
 
 - ``adam``: ``optax.adam(lr)`` (β₁ 0.9, β₂ 0.999, ε 1e-8);
-- ``rmsprop``: ``optax.rmsprop(lr, decay=0.99, eps=1e-5)`` (the A2C and PyMARL settings);
+- ``rmsprop``: ``optax.rmsprop(lr, decay=0.99, eps=1e-5)`` (the A2C and PyMARL settings; optax
+  adds ε inside the square root, PyTorch outside);
 - ``max_grad_norm``: ``optax.clip_by_global_norm`` first; ``inf`` means no clip;
 - ``lr_schedule``: ``constant``, or ``linear`` from ``learning_rate`` to
   ``learning_rate · final_lr_fraction`` over ``decay_steps`` optimiser steps, then constant.
@@ -20,6 +21,7 @@ entropy β), evaluated at any step.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -106,6 +108,6 @@ def make_optimizer(
     return optax.chain(optax.clip_by_global_norm(max_grad_norm), base)
 
 
-def global_norm(tree: object) -> Array:
+def global_norm(tree: Any) -> Array:
     """``()`` Euclidean norm of all leaves of ``tree`` together (the quantity clipped)."""
-    return optax.global_norm(tree)
+    return jnp.sqrt(sum(jnp.sum(jnp.square(x)) for x in jax.tree_util.tree_leaves(tree)))
