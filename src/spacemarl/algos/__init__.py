@@ -1,6 +1,10 @@
 """Learners under one protocol (:mod:`spacemarl.algos.api`); importing this registers them."""
 
 from spacemarl.algos import a2c as _a2c  # noqa: F401  (registers "a2c")
+from spacemarl.algos import annealing as _annealing  # noqa: F401  (registers "annealing")
+from spacemarl.algos import ccea as _ccea  # noqa: F401  (registers "ccea")
+from spacemarl.algos import dqn as _dqn  # noqa: F401  (registers "dqn")
+from spacemarl.algos import neuroevolution as _neuroevolution  # noqa: F401  (registers it)
 from spacemarl.algos.api import (
     Act,
     Algorithm,

@@ -16,6 +16,10 @@ An agent's credit is its summed per-step reward, so the environment's reward str
 whether the chains climb G, P, D, D(PO) or D++. The current team is re-evaluated every iteration
 rather than carrying a stale estimate, because after per-agent acceptance it is a new team.
 Independent restarts of the whole search are seeds: ``jax.vmap`` over ``init`` keys.
+
+Under the learner protocol one ``update`` is one iteration; its standard episode metrics are
+over the iteration's team episodes (the current team and every proposal,
+``(proposals + 1) × episodes_per_evaluation``). The trained policy is the current team.
 """
 
 from __future__ import annotations
@@ -28,8 +32,20 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from spacemarl.algos.common.evolution import NetworkTeam, evaluation_keys, gaussian_mutation
-from spacemarl.algos.common.rollout import TeamPolicy
+from spacemarl.algos.api import (
+    Act,
+    Algorithm,
+    KnownAnswer,
+    Metrics,
+    Requirements,
+    register_algorithm,
+)
+from spacemarl.algos.common.evolution import (
+    NetworkTeam,
+    evaluation_keys,
+    gaussian_mutation,
+    generation_episodes,
+)
 from spacemarl.core.env import MultiAgentEnv
 from spacemarl.core.params import param, validate_fields
 
@@ -116,7 +132,7 @@ class AnnealingState:
 
 @struct.dataclass
 class AnnealingMetrics:
-    """Per-iteration metrics (stacked ``(n_iterations, …)`` by ``run``).
+    """Annealing's own per-iteration diagnostics (``Metrics.learner``; stacked by ``run``).
 
     Attributes:
         champion_objective: ``()`` the team after this iteration's acceptance, mean system
@@ -166,8 +182,8 @@ def geometric_temperature(
     return jnp.maximum(initial * jnp.power(jnp.float32(cooling), t), minimum)
 
 
-class SimulatedAnnealing:
-    """Simulated annealing under the algorithm contract: ``init``, ``run``, ``policy``.
+class SimulatedAnnealing(Algorithm[AnnealingState]):
+    """Simulated annealing under the learner protocol (:class:`~spacemarl.algos.api.Algorithm`).
 
     Args:
         env: any environment with a bounded Box or Discrete action spec and a flat Box
@@ -175,14 +191,17 @@ class SimulatedAnnealing:
         config: :class:`AnnealingConfig`.
     """
 
+    name = "annealing"
+    config_class = AnnealingConfig
+    requires = Requirements(bounded_actions=True, objective=True)
+    config: AnnealingConfig
+
     def __init__(self, env: MultiAgentEnv[Any, Any], config: AnnealingConfig | None = None) -> None:
-        self.env = env
-        self.config = config or AnnealingConfig()
+        super().__init__(env, config)
         self.players = NetworkTeam.for_env(
             env, self.config.hidden_size, self.config.activation, owner="SimulatedAnnealing"
         )
         self.network = self.players.network
-        self.run = jax.jit(self._run, static_argnums=1)
 
     # -- contract ----------------------------------------------------------------------------
     def init(self, key: Array, env_params: Any) -> AnnealingState:
@@ -192,14 +211,51 @@ class SimulatedAnnealing:
         team = self.config.init_std * jax.random.normal(k_team, shape, jnp.float32)
         return AnnealingState(team, k_state, jnp.int32(0), env_params)
 
-    def _run(
-        self, state: AnnealingState, n_iterations: int
-    ) -> tuple[AnnealingState, AnnealingMetrics]:
-        return jax.lax.scan(lambda s, _: self.iteration(s), state, None, length=n_iterations)
+    def policy_params(self, state: AnnealingState) -> Array:
+        """The current team ``(n_agents, num_params)``."""
+        return state.team
 
-    def policy(self, state: AnnealingState) -> TeamPolicy:
-        """The current team as a deterministic ``(obs (N, obs_dim), key) -> actions``."""
-        return self.players.policy(state.team)
+    def make_policy(self, policy_params: Array, deterministic: bool = True) -> Act:
+        """The team ``policy_params (n_agents, num_params)`` as an :data:`Act`.
+
+        The networks are deterministic, so the deterministic and the stochastic variant are the
+        same policy (the key is unused); Discrete actions take the best allowed output.
+        """
+        del deterministic  # one policy: annealing searches deterministic networks
+        return self.players.act(policy_params)
+
+    def update(self, state: AnnealingState) -> tuple[AnnealingState, Metrics]:
+        """One iteration: all agents propose, current and proposals play, per-agent Metropolis."""
+        cfg = self.config
+        n_agents = self.env.num_agents
+        key, k_mut, k_eval, k_accept = jax.random.split(state.key, 4)
+        proposals = jax.vmap(
+            lambda k: gaussian_mutation(k, state.team, cfg.mutation_prob, cfg.mutation_std)
+        )(jax.random.split(k_mut, cfg.proposals))  # (K, N, D)
+        keys = jax.random.split(k_eval, cfg.episodes_per_evaluation)
+        teams = jnp.concatenate([state.team[None], proposals], axis=0)  # (K + 1, N, D)
+        credit, objective, episodes = jax.vmap(
+            lambda t: self.players.score(t, state.env_params, keys)
+        )(teams)  # (K + 1, N), (K + 1,), leaves (K + 1, episodes_per_evaluation, …)
+        current_credit, proposed = credit[0], credit[1:]
+        best = jnp.argmax(proposed, axis=0)  # (N,) each agent's best proposal
+        agents = jnp.arange(n_agents)
+        proposed_credit = proposed[best, agents]
+        temperature = self.temperature(state.iteration)
+        accepted = metropolis_accept(k_accept, proposed_credit - current_credit, temperature)
+        team = jnp.where(accepted[:, None], proposals[best, agents], state.team)
+        _, champion = self.evaluate_team(team, state.env_params, self.evaluation_keys())
+        learner = AnnealingMetrics(
+            champion_objective=champion,
+            temperature=temperature,
+            accepted=accepted.astype(jnp.float32),
+            acceptance_rate=jnp.mean(accepted.astype(jnp.float32)),
+            current_credit=current_credit,
+            proposed_credit=proposed_credit,
+            current_objective=objective[0],
+        )
+        new_state = dataclasses.replace(state, team=team, key=key, iteration=state.iteration + 1)
+        return new_state, Metrics(generation_episodes(episodes), learner)
 
     # -- pieces ------------------------------------------------------------------------------
     def evaluation_keys(self) -> Array:
@@ -217,35 +273,20 @@ class SimulatedAnnealing:
             iteration, cfg.initial_temperature, cfg.cooling, cfg.min_temperature
         )
 
-    def iteration(self, state: AnnealingState) -> tuple[AnnealingState, AnnealingMetrics]:
-        """One iteration: all agents propose, current and proposals play, per-agent Metropolis."""
-        cfg = self.config
-        n_agents = self.env.num_agents
-        key, k_mut, k_eval, k_accept = jax.random.split(state.key, 4)
-        proposals = jax.vmap(
-            lambda k: gaussian_mutation(k, state.team, cfg.mutation_prob, cfg.mutation_std)
-        )(jax.random.split(k_mut, cfg.proposals))  # (K, N, D)
-        keys = jax.random.split(k_eval, cfg.episodes_per_evaluation)
-        teams = jnp.concatenate([state.team[None], proposals], axis=0)  # (K + 1, N, D)
-        credit, objective = jax.vmap(lambda t: self.evaluate_team(t, state.env_params, keys))(
-            teams
-        )  # (K + 1, N), (K + 1,)
-        current_credit, proposed = credit[0], credit[1:]
-        best = jnp.argmax(proposed, axis=0)  # (N,) each agent's best proposal
-        agents = jnp.arange(n_agents)
-        proposed_credit = proposed[best, agents]
-        temperature = self.temperature(state.iteration)
-        accepted = metropolis_accept(k_accept, proposed_credit - current_credit, temperature)
-        team = jnp.where(accepted[:, None], proposals[best, agents], state.team)
-        _, champion = self.evaluate_team(team, state.env_params, self.evaluation_keys())
-        metrics = AnnealingMetrics(
-            champion_objective=champion,
-            temperature=temperature,
-            accepted=accepted.astype(jnp.float32),
-            acceptance_rate=jnp.mean(accepted.astype(jnp.float32)),
-            current_credit=current_credit,
-            proposed_credit=proposed_credit,
-            current_objective=objective[0],
-        )
-        new_state = dataclasses.replace(state, team=team, key=key, iteration=state.iteration + 1)
-        return new_state, metrics
+
+register_algorithm(
+    SimulatedAnnealing,
+    "online simulated annealing: one Metropolis chain per agent on its own credit (seed 000)",
+    known_answers=(
+        KnownAnswer(
+            env_id="rover-v0",
+            preset="paper-fig4",
+            overrides={"reward": "difference"},
+            config={"proposals": 4, "eval_episodes": 4},
+            updates=60,
+            threshold=7.0,
+            seeds=4,
+            metric="objective",
+        ),
+    ),
+)

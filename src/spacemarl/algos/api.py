@@ -283,6 +283,8 @@ class KnownAnswer:
             episodes, then the minimum over seeds) must reach this.
         seeds: seeds vmapped.
         eval_episodes: evaluation episodes per seed.
+        metric: what ``threshold`` applies to: ``"return"`` (the mean team return above) or
+            ``"objective"`` (the mean system objective ``info.objective`` of the episodes).
     """
 
     env_id: str
@@ -293,6 +295,13 @@ class KnownAnswer:
     config: Mapping[str, Any] = field(default_factory=dict)
     seeds: int = 3
     eval_episodes: int = 16
+    metric: str = "return"
+
+    def __post_init__(self) -> None:
+        if self.metric not in ("return", "objective"):
+            raise ValueError(
+                f"KnownAnswer.metric = {self.metric!r}; expected 'return' or 'objective'"
+            )
 
 
 @dataclass(frozen=True)

@@ -5,6 +5,11 @@ network ``w`` of every agent forms team ``w``, all teams play (vmapped), and eac
 fitness is its agent's episodic credit — the sum of the environment's per-step rewards, which
 for the rover domain telescopes to G, P, D, D(PO) or D++ as the environment was built. Selection
 keeps one elite and fills the rest by binary tournament + Gaussian mutation.
+
+Under the learner protocol one ``update`` is one generation; its standard episode metrics are
+over the generation's team episodes (``population_size × episodes_per_team``), and its own
+diagnostics (:class:`CCEAMetrics`) include the champion team's objective on fixed evaluation
+keys. The trained policy is the champion team (every population's row 0).
 """
 
 from __future__ import annotations
@@ -17,7 +22,20 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from spacemarl.algos.common.evolution import NetworkTeam, evaluation_keys, tournament_with_elite
+from spacemarl.algos.api import (
+    Act,
+    Algorithm,
+    KnownAnswer,
+    Metrics,
+    Requirements,
+    register_algorithm,
+)
+from spacemarl.algos.common.evolution import (
+    NetworkTeam,
+    evaluation_keys,
+    generation_episodes,
+    tournament_with_elite,
+)
 from spacemarl.algos.common.rollout import TeamPolicy
 from spacemarl.core.env import MultiAgentEnv
 from spacemarl.core.params import param, validate_fields
@@ -74,7 +92,7 @@ class CCEAState:
 
 @struct.dataclass
 class CCEAMetrics:
-    """Per-generation metrics (stacked ``(n_generations, …)`` by ``run``).
+    """CCEA's own per-generation diagnostics (``Metrics.learner``; stacked by ``run``).
 
     Attributes:
         champion_objective: ``()`` the champion team's (every population's best network) mean
@@ -92,8 +110,8 @@ class CCEAMetrics:
     best_fitness: Array
 
 
-class CCEA:
-    """CCEA under the algorithm contract: ``init``, ``run``, ``policy``.
+class CCEA(Algorithm[CCEAState]):
+    """CCEA under the learner protocol (:class:`~spacemarl.algos.api.Algorithm`).
 
     Args:
         env: any environment with a bounded Box or Discrete action spec and a flat Box
@@ -101,14 +119,17 @@ class CCEA:
         config: :class:`CCEAConfig`.
     """
 
+    name = "ccea"
+    config_class = CCEAConfig
+    requires = Requirements(bounded_actions=True, objective=True)
+    config: CCEAConfig
+
     def __init__(self, env: MultiAgentEnv[Any, Any], config: CCEAConfig | None = None) -> None:
-        self.env = env
-        self.config = config or CCEAConfig()
+        super().__init__(env, config)
         self.team = NetworkTeam.for_env(
             env, self.config.hidden_size, self.config.activation, owner="CCEA"
         )
         self.network = self.team.network
-        self.run = jax.jit(self._run, static_argnums=1)
 
     # -- contract ----------------------------------------------------------------------------
     def init(self, key: Array, env_params: Any) -> CCEAState:
@@ -119,27 +140,20 @@ class CCEA:
         populations = cfg.init_std * jax.random.normal(k_pop, shape, jnp.float32)
         return CCEAState(populations, k_state, jnp.int32(0), env_params)
 
-    def _run(self, state: CCEAState, n_generations: int) -> tuple[CCEAState, CCEAMetrics]:
-        return jax.lax.scan(lambda s, _: self.generation(s), state, None, length=n_generations)
+    def policy_params(self, state: CCEAState) -> Array:
+        """The champion team ``(n_agents, num_params)``: row 0 (the elite) of every population."""
+        return state.populations[:, 0]
 
-    def policy(self, state: CCEAState) -> TeamPolicy:
-        """The champion team (row 0 of every population) as ``(obs, key) -> actions``."""
-        return self.team_policy(state.populations[:, 0])
+    def make_policy(self, policy_params: Array, deterministic: bool = True) -> Act:
+        """The team ``policy_params (n_agents, num_params)`` as an :data:`Act`.
 
-    # -- pieces ------------------------------------------------------------------------------
-    def team_policy(self, team: Array) -> TeamPolicy:
-        """``team (n_agents, num_params)`` → a deterministic team policy."""
-        return self.team.policy(team)
+        The networks are deterministic, so the deterministic and the stochastic variant are the
+        same policy (the key is unused); Discrete actions take the best allowed output.
+        """
+        del deterministic  # one policy: evolution trains deterministic networks
+        return self.team.act(policy_params)
 
-    def evaluate_team(self, team: Array, env_params: Any, keys: Array) -> tuple[Array, Array]:
-        """Mean credit ``(n_agents,)`` and mean objective ``()`` of a team over ``keys (E, 2)``."""
-        return self.team.evaluate(team, env_params, keys)
-
-    def evaluation_keys(self) -> Array:
-        """The fixed evaluation keys ``(eval_episodes, 2)``, shared by every method and seed."""
-        return evaluation_keys(self.config.eval_seed, self.config.eval_episodes)
-
-    def generation(self, state: CCEAState) -> tuple[CCEAState, CCEAMetrics]:
+    def update(self, state: CCEAState) -> tuple[CCEAState, Metrics]:
         """One generation: shuffle into teams, evaluate all teams, select and mutate."""
         cfg = self.config
         n, size = self.env.num_agents, cfg.population_size
@@ -151,9 +165,9 @@ class CCEA:
         team_keys = jax.random.split(k_eval, size * cfg.episodes_per_team).reshape(
             size, cfg.episodes_per_team, -1
         )
-        credit, objective = jax.vmap(lambda t, k: self.evaluate_team(t, state.env_params, k))(
-            teams, team_keys
-        )  # (P, N), (P,)
+        credit, objective, episodes = jax.vmap(
+            lambda t, k: self.team.score(t, state.env_params, k)
+        )(teams, team_keys)  # (P, N), (P,), leaves (P, episodes_per_team, …)
         fitness = jax.vmap(lambda perm, f: jnp.zeros((size,)).at[perm].set(f))(perms, credit.T)
         populations = jax.vmap(
             lambda k, pop, fit: tournament_with_elite(
@@ -163,7 +177,7 @@ class CCEA:
         _, champion = self.evaluate_team(
             populations[:, 0], state.env_params, self.evaluation_keys()
         )
-        metrics = CCEAMetrics(
+        learner = CCEAMetrics(
             champion_objective=champion,
             mean_objective=jnp.mean(objective),
             best_objective=jnp.max(objective),
@@ -173,4 +187,37 @@ class CCEA:
         new_state = dataclasses.replace(
             state, populations=populations, key=key, generation=state.generation + 1
         )
-        return new_state, metrics
+        return new_state, Metrics(generation_episodes(episodes), learner)
+
+    # -- pieces ------------------------------------------------------------------------------
+    def team_policy(self, team: Array) -> TeamPolicy:
+        """``team (n_agents, num_params)`` → the deterministic ``(obs, key) -> actions`` that
+        :meth:`make_policy` wraps (no mask: every action allowed)."""
+        return lambda obs, key: self.team.actions(team, obs)
+
+    def evaluate_team(self, team: Array, env_params: Any, keys: Array) -> tuple[Array, Array]:
+        """Mean credit ``(n_agents,)`` and mean objective ``()`` of a team over ``keys (E, 2)``."""
+        return self.team.evaluate(team, env_params, keys)
+
+    def evaluation_keys(self) -> Array:
+        """The fixed evaluation keys ``(eval_episodes, 2)``, shared by every method and seed."""
+        return evaluation_keys(self.config.eval_seed, self.config.eval_episodes)
+
+
+register_algorithm(
+    CCEA,
+    "cooperative co-evolution: one population of flat MLPs per agent, fitness = own credit",
+    known_answers=(
+        # tests/algos/test_ccea.py's learning threshold: on paper-fig4 random teams reach
+        # G ≈ 4-5, and 20 generations of CCEA with D (population 12) reach G > 7
+        KnownAnswer(
+            env_id="rover-v0",
+            preset="paper-fig4",
+            overrides={"reward": "difference"},
+            config={"population_size": 12, "eval_episodes": 2},
+            updates=20,
+            threshold=7.0,
+            metric="objective",
+        ),
+    ),
+)

@@ -23,6 +23,14 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
+from spacemarl.algos.api import (
+    Act,
+    Algorithm,
+    KnownAnswer,
+    Metrics,
+    Requirements,
+    register_algorithm,
+)
 from spacemarl.algos.common.config import validate_config
 from spacemarl.algos.common.distributions import (
     MaskedCategorical,
@@ -30,7 +38,6 @@ from spacemarl.algos.common.distributions import (
     masked_argmax,
     masked_max,
 )
-from spacemarl.algos.common.evaluation import MaskedPolicy
 from spacemarl.algos.common.networks import MLP
 from spacemarl.algos.common.replay import (
     ReplayBuffer,
@@ -173,40 +180,42 @@ class DQNState:
 
 @struct.dataclass
 class DQNMetrics:
-    """Per-update metrics (stacked ``(n_updates, …)`` by ``run``).
+    """DQN's own per-update diagnostics (``Metrics.learner``; stacked by ``run``).
 
     Attributes:
-        episode_return: ``(n_agents,)`` last finished training-episode return, mean over envs.
-        episode_length: ``()`` its length, mean over envs.
-        episodes: ``() int32`` training episodes finished so far.
         loss: ``()`` TD loss of this update's gradient step (0 before learning starts).
         q_mean: ``()`` mean Q of the taken actions in the batch.
         epsilon: ``()`` exploration rate used while acting in this update.
         forbidden_actions: ``() int32`` masked actions taken while acting (always 0).
         buffer_size: ``() int32`` transitions stored.
+        gradient_steps: ``() int32`` gradient steps taken so far.
+        env_steps: ``() int32`` team transitions collected so far (all environments).
     """
 
-    episode_return: Array
-    episode_length: Array
-    episodes: Array
     loss: Array
     q_mean: Array
     epsilon: Array
     forbidden_actions: Array
     buffer_size: Array
+    gradient_steps: Array
+    env_steps: Array
 
 
-class DQN:
-    """DQN / IQL under the algorithm contract: ``init``, ``run``, ``policy``.
+class DQN(Algorithm[DQNState]):
+    """DQN / IQL under the learner protocol (:class:`~spacemarl.algos.api.Algorithm`).
 
     Args:
         env: any environment with a ``Discrete`` action spec and a flat ``Box`` observation.
         config: :class:`DQNConfig`.
     """
 
+    name = "dqn"
+    config_class = DQNConfig
+    requires = Requirements(actions=("discrete",))
+    config: DQNConfig
+
     def __init__(self, env: MultiAgentEnv[Any, Any], config: DQNConfig | None = None) -> None:
-        self.env = env
-        self.config = config or DQNConfig()
+        super().__init__(env, config)
         self.n_actions, self.obs_dim = discrete_dims(env, "DQN")
         cfg = self.config
         self.network = TeamNetwork(
@@ -220,7 +229,6 @@ class DQN:
         self.optimizer = optax.chain(*chain, optax.adam(cfg.learning_rate))
         total = cfg.total_updates * cfg.steps_per_update * cfg.num_envs
         self.capacity = max(buffer_capacity(cfg.buffer_capacity, total), cfg.num_envs)
-        self.run = jax.jit(self._run, static_argnums=1)
 
     # -- memory ------------------------------------------------------------------------------
     def _example_transition(self) -> Transition:
@@ -262,7 +270,7 @@ class DQN:
             buffer=replay_init(self._example_transition(), self.capacity),
             env_state=env_state,
             timestep=timestep,
-            episodes=EpisodeTracker.create(cfg.num_envs, self.env.num_agents),
+            episodes=EpisodeTracker.create(timestep),
             key=k_state,
             updates=jnp.int32(0),
             gradient_steps=jnp.int32(0),
@@ -270,16 +278,19 @@ class DQN:
             env_params=env_params,
         )
 
-    def _run(self, state: DQNState, n_updates: int) -> tuple[DQNState, DQNMetrics]:
-        return jax.lax.scan(lambda s, _: self.update(s), state, None, length=n_updates)
+    def policy_params(self, state: DQNState) -> Any:
+        """The online Q-network parameters."""
+        return state.params
 
-    def policy(self, state: DQNState) -> MaskedPolicy:
-        """Greedy masked policy ``(obs (N, obs_dim), key, mask (N, A) | None) -> (N,) int32``."""
-        params = state.params
+    def make_policy(self, policy_params: Any, deterministic: bool = True) -> Act:
+        """Greedy masked policy (``deterministic``) or ε-greedy at ``epsilon_end`` over the
+        allowed actions (the exploration training ends with)."""
+        epsilon = jnp.float32(self.config.epsilon_end)
 
-        def act(obs: Array, key: Array, mask: Array | None = None) -> Array:
-            del key
-            return masked_argmax(self.network.apply(params, obs), mask)
+        def act(obs: Array, key: Array, mask: Array, carry: Any) -> tuple[Array, Any]:
+            if deterministic:
+                return masked_argmax(self.network.apply(policy_params, obs), mask), carry
+            return self.act(policy_params, obs, mask, key, epsilon), carry
 
         return act
 
@@ -347,7 +358,7 @@ class DQN:
                 buffer=replay_add(s.buffer, items),
                 env_state=env_state,
                 timestep=nxt,
-                episodes=s.episodes.update(nxt.reward, nxt.done),
+                episodes=s.episodes.update(nxt),
                 key=key,
                 env_steps=s.env_steps + actions.shape[0],
             )
@@ -396,20 +407,49 @@ class DQN:
         )
         return state, loss, q_mean
 
-    def update(self, state: DQNState) -> tuple[DQNState, DQNMetrics]:
+    def update(self, state: DQNState) -> tuple[DQNState, Metrics]:
         """One update: collect ``steps_per_update`` vectorised steps, then one gradient step."""
         epsilon = self.epsilon(state.gradient_steps)
         state, bad = self.collect(state, epsilon)
         state, loss, q_mean = self.learn(state)
-        state = dataclasses.replace(state, updates=state.updates + 1)
-        metrics = DQNMetrics(
-            episode_return=state.episodes.mean_return(),
-            episode_length=state.episodes.mean_length(),
-            episodes=state.episodes.completed,
+        episodes, episode_metrics = state.episodes.metrics()
+        state = dataclasses.replace(state, episodes=episodes, updates=state.updates + 1)
+        learner = DQNMetrics(
             loss=loss,
             q_mean=q_mean,
             epsilon=epsilon,
             forbidden_actions=bad,
             buffer_size=state.buffer.size,
+            gradient_steps=state.gradient_steps,
+            env_steps=state.env_steps,
         )
-        return state, metrics
+        return state, Metrics(episode_metrics, learner)
+
+
+register_algorithm(
+    DQN,
+    "DQN / independent Q-learning (discrete, masked ε-greedy and masked max), replay + target",
+    known_answers=(
+        # tests/algos/test_dqn.py: greedy return exactly the optimum 0.7 per agent on the team
+        # corridor (docs: envs/toy/corridor.py)
+        KnownAnswer(
+            env_id="corridor-v0",
+            preset="team",
+            config={
+                "num_envs": 8,
+                "total_updates": 600,
+                "buffer_capacity": 5_000,
+                "batch_size": 64,
+                "learning_starts": 64,
+                "epsilon_schedule": "linear",
+                "epsilon_decay_updates": 300,
+                "epsilon_end": 0.05,
+                "target_update_period": 50,
+                "double_dqn": True,
+                "hidden_sizes": (32,),
+            },
+            updates=600,
+            threshold=0.69,
+        ),
+    ),
+)

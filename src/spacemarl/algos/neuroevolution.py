@@ -9,6 +9,10 @@ weight with probability ``mutation_prob``; ties decided by a coin flip). Winners
 unchanged and in place, so the generation's best network is always kept; its index is the
 champion. All networks of a generation play the same episodes (common random numbers), so a
 pair is decided by the networks, not by their start states.
+
+Under the learner protocol one ``update`` is one generation; its standard episode metrics are
+over the generation's team episodes (``population_size × episodes_per_network``). The trained
+policy is the champion copied to every agent, ``(n_agents, num_params)``.
 """
 
 from __future__ import annotations
@@ -21,8 +25,20 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from spacemarl.algos.common.evolution import NetworkTeam, evaluation_keys, gaussian_mutation
-from spacemarl.algos.common.rollout import TeamPolicy
+from spacemarl.algos.api import (
+    Act,
+    Algorithm,
+    KnownAnswer,
+    Metrics,
+    Requirements,
+    register_algorithm,
+)
+from spacemarl.algos.common.evolution import (
+    NetworkTeam,
+    evaluation_keys,
+    gaussian_mutation,
+    generation_episodes,
+)
 from spacemarl.core.env import MultiAgentEnv
 from spacemarl.core.params import param, validate_fields
 
@@ -87,7 +103,7 @@ class NeuroevolutionState:
 
 @struct.dataclass
 class NeuroevolutionMetrics:
-    """Per-generation metrics (stacked ``(n_generations, …)`` by ``run``).
+    """Neuroevolution's own per-generation diagnostics (``Metrics.learner``; stacked by ``run``).
 
     Attributes:
         champion_objective: ``()`` the generation's fittest network, played by the whole team,
@@ -135,8 +151,8 @@ def pair_tournament(
     return population.at[losers].set(children), survived
 
 
-class Neuroevolution:
-    """Neuroevolution under the algorithm contract: ``init``, ``run``, ``policy``.
+class Neuroevolution(Algorithm[NeuroevolutionState]):
+    """Neuroevolution under the learner protocol (:class:`~spacemarl.algos.api.Algorithm`).
 
     Args:
         env: any environment with a bounded Box or Discrete action spec and a flat Box
@@ -144,11 +160,15 @@ class Neuroevolution:
         config: :class:`NeuroevolutionConfig`.
     """
 
+    name = "neuroevolution"
+    config_class = NeuroevolutionConfig
+    requires = Requirements(bounded_actions=True, objective=True)
+    config: NeuroevolutionConfig
+
     def __init__(
         self, env: MultiAgentEnv[Any, Any], config: NeuroevolutionConfig | None = None
     ) -> None:
-        self.env = env
-        self.config = config or NeuroevolutionConfig()
+        super().__init__(env, config)
         self.players = NetworkTeam.for_env(
             env,
             self.config.hidden_size,
@@ -157,7 +177,6 @@ class Neuroevolution:
             owner="Neuroevolution",
         )
         self.network = self.players.network
-        self.run = jax.jit(self._run, static_argnums=1)
 
     # -- contract ----------------------------------------------------------------------------
     def init(self, key: Array, env_params: Any) -> NeuroevolutionState:
@@ -168,39 +187,28 @@ class Neuroevolution:
         population = cfg.init_std * jax.random.normal(k_pop, shape, jnp.float32)
         return NeuroevolutionState(population, jnp.int32(0), k_state, jnp.int32(0), env_params)
 
-    def _run(
-        self, state: NeuroevolutionState, n_generations: int
-    ) -> tuple[NeuroevolutionState, NeuroevolutionMetrics]:
-        return jax.lax.scan(lambda s, _: self.generation(s), state, None, length=n_generations)
+    def policy_params(self, state: NeuroevolutionState) -> Array:
+        """The champion network copied to every agent: ``(n_agents, num_params)``."""
+        return self.homogeneous_team(state.population[state.champion])
 
-    def policy(self, state: NeuroevolutionState) -> TeamPolicy:
-        """The champion network copied to every agent, as ``(obs (N, obs_dim), key) → actions``."""
-        return self.players.policy(self.homogeneous_team(state.population[state.champion]))
+    def make_policy(self, policy_params: Array, deterministic: bool = True) -> Act:
+        """The team ``policy_params (n_agents, num_params)`` as an :data:`Act` (with the agent
+        ids appended if the config asks for them).
 
-    # -- pieces ------------------------------------------------------------------------------
-    def homogeneous_team(self, theta: Array) -> Array:
-        """``theta (num_params,)`` → ``(n_agents, num_params)``: one network for every agent."""
-        return jnp.broadcast_to(theta, (self.env.num_agents, theta.shape[-1]))
+        The networks are deterministic, so the deterministic and the stochastic variant are the
+        same policy (the key is unused); Discrete actions take the best allowed output.
+        """
+        del deterministic  # one policy: evolution trains deterministic networks
+        return self.players.act(policy_params)
 
-    def evaluation_keys(self) -> Array:
-        """The fixed evaluation keys ``(eval_episodes, 2)``, shared by every method and seed."""
-        return evaluation_keys(self.config.eval_seed, self.config.eval_episodes)
-
-    def evaluate_network(self, theta: Array, env_params: Any, keys: Array) -> tuple[Array, Array]:
-        """Fitness ``()`` (return averaged over agents), objective ``()`` over ``keys (E, 2)``."""
-        credit, objective = self.players.evaluate(self.homogeneous_team(theta), env_params, keys)
-        return jnp.mean(credit), objective
-
-    def generation(
-        self, state: NeuroevolutionState
-    ) -> tuple[NeuroevolutionState, NeuroevolutionMetrics]:
+    def update(self, state: NeuroevolutionState) -> tuple[NeuroevolutionState, Metrics]:
         """One generation: every network plays as the team, then the random-pairs tournament."""
         cfg = self.config
         key, k_eval, k_select = jax.random.split(state.key, 3)
         keys = jax.random.split(k_eval, cfg.episodes_per_network)
-        fitness, objective = jax.vmap(
-            lambda theta: self.evaluate_network(theta, state.env_params, keys)
-        )(state.population)  # (P,), (P,)
+        fitness, objective, episodes = jax.vmap(
+            lambda theta: self.score_network(theta, state.env_params, keys)
+        )(state.population)  # (P,), (P,), leaves (P, episodes_per_network, …)
         population, survived = pair_tournament(
             k_select, state.population, fitness, cfg.mutation_prob, cfg.mutation_std
         )
@@ -210,7 +218,7 @@ class Neuroevolution:
         _, champion_objective = self.evaluate_network(
             population[champion], state.env_params, self.evaluation_keys()
         )
-        metrics = NeuroevolutionMetrics(
+        learner = NeuroevolutionMetrics(
             champion_objective=champion_objective,
             mean_fitness=jnp.mean(fitness),
             best_fitness=jnp.max(fitness),
@@ -224,4 +232,43 @@ class Neuroevolution:
             key=key,
             generation=state.generation + 1,
         )
-        return new_state, metrics
+        return new_state, Metrics(generation_episodes(episodes), learner)
+
+    # -- pieces ------------------------------------------------------------------------------
+    def homogeneous_team(self, theta: Array) -> Array:
+        """``theta (num_params,)`` → ``(n_agents, num_params)``: one network for every agent."""
+        return jnp.broadcast_to(theta, (self.env.num_agents, theta.shape[-1]))
+
+    def evaluation_keys(self) -> Array:
+        """The fixed evaluation keys ``(eval_episodes, 2)``, shared by every method and seed."""
+        return evaluation_keys(self.config.eval_seed, self.config.eval_episodes)
+
+    def evaluate_network(self, theta: Array, env_params: Any, keys: Array) -> tuple[Array, Array]:
+        """Fitness ``()`` (return averaged over agents), objective ``()`` over ``keys (E, 2)``."""
+        fitness, objective, _ = self.score_network(theta, env_params, keys)
+        return fitness, objective
+
+    def score_network(self, theta: Array, env_params: Any, keys: Array) -> tuple[Array, Array, Any]:
+        """:meth:`evaluate_network`'s fitness and objective and the episodes (leaves ``(E, …)``)."""
+        credit, objective, episodes = self.players.score(
+            self.homogeneous_team(theta), env_params, keys
+        )
+        return jnp.mean(credit), objective, episodes
+
+
+register_algorithm(
+    Neuroevolution,
+    "mutation-only neuroevolution of one homogeneous team network, random-pairs tournament",
+    known_answers=(
+        KnownAnswer(
+            env_id="rover-v0",
+            preset="paper-fig4",
+            overrides={"reward": "global"},
+            config={"population_size": 16, "eval_episodes": 4},
+            updates=60,
+            threshold=7.0,
+            seeds=4,
+            metric="objective",
+        ),
+    ),
+)

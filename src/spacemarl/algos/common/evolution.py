@@ -1,4 +1,5 @@
-"""Building blocks of the evolutionary learners: mutation and tournament selection."""
+"""Building blocks of the evolutionary learners: mutation, tournament selection, and flat-MLP
+teams that play an environment and report the episodes of a generation."""
 
 from __future__ import annotations
 
@@ -8,10 +9,13 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
+from spacemarl.algos.api import Act, EpisodeMetrics
+from spacemarl.algos.common.distributions import masked_argmax
 from spacemarl.algos.common.networks import FlatMLP, output_to_action
-from spacemarl.algos.common.rollout import TeamPolicy, run_episode
+from spacemarl.algos.common.rollout import EpisodeResult, observation_actor, play_episode
+from spacemarl.algos.common.vec_env import episode_metrics
 from spacemarl.core.env import MultiAgentEnv
-from spacemarl.core.spaces import Box, Space
+from spacemarl.core.spaces import Box, Discrete, Space
 
 Array = jax.Array
 
@@ -98,17 +102,34 @@ class NetworkTeam:
         network = FlatMLP((in_dim, hidden_size, out_dim), activation, activation)
         return cls(env, network, action_spec, activation, agent_ids)
 
-    def policy(self, team: Array) -> TeamPolicy:
-        """``team (n_agents, num_params)`` → deterministic ``(obs (N, obs_dim), key) → actions``."""
+    def actions(self, team: Array, obs: Array, mask: Array | None = None) -> Array:
+        """The team's actions: ``team (n_agents, num_params)``, ``obs (n_agents, obs_dim)``.
 
-        def act(obs: Array, key: Array) -> Array:
+        A Box action is the network output mapped into the bounds (:func:`output_to_action`);
+        a Discrete action is the largest output among the actions ``mask (n_agents, n_actions)``
+        allows (all of them when ``mask`` is ``None``).
+        """
+        if self.agent_ids:
+            obs = jnp.concatenate([obs, jnp.eye(self.env.num_agents, dtype=obs.dtype)], -1)
+        out = jax.vmap(self.network.apply)(team, obs)
+        if isinstance(self.action_spec, Discrete):
+            return masked_argmax(out, mask)
+        return output_to_action(out, self.action_spec, self.activation)
+
+    def act(self, team: Array) -> Act:
+        """``team (n_agents, num_params)`` → the deterministic team :data:`Act` (the key is
+        unused; the carry is passed through)."""
+
+        def act(obs: Array, key: Array, mask: Array, carry: Any) -> tuple[Array, Any]:
             del key
-            if self.agent_ids:
-                obs = jnp.concatenate([obs, jnp.eye(self.env.num_agents, dtype=obs.dtype)], -1)
-            out = jax.vmap(self.network.apply)(team, obs)
-            return output_to_action(out, self.action_spec, self.activation)
+            return self.actions(team, obs, mask), carry
 
         return act
+
+    def play(self, team: Array, env_params: Any, keys: Array) -> EpisodeResult:
+        """One episode of ``team`` per key ``(E, 2)``: results with leaves ``(E, …)``."""
+        act = observation_actor(self.act(team))
+        return jax.vmap(lambda k: play_episode(self.env, env_params, act, k))(keys)
 
     def evaluate(self, team: Array, env_params: Any, keys: Array) -> tuple[Array, Array]:
         """Mean credit ``(n_agents,)`` and mean objective ``()`` of ``team`` over ``keys (E, 2)``.
@@ -116,10 +137,31 @@ class NetworkTeam:
         The credit is each agent's summed per-step reward (the environment's reward structure);
         the objective is the system objective the environment reports as ``info.objective``.
         """
-        results = jax.vmap(lambda k: run_episode(self.env, env_params, self.policy(team), k))(keys)
-        if not hasattr(results.info, "objective"):
-            raise TypeError("this learner needs an environment whose metrics carry `objective`")
-        return jnp.mean(results.returns, axis=0), jnp.mean(results.info.objective)
+        credit, objective, _ = self.score(team, env_params, keys)
+        return credit, objective
+
+    def score(
+        self, team: Array, env_params: Any, keys: Array
+    ) -> tuple[Array, Array, EpisodeResult]:
+        """:meth:`evaluate`'s means and the episodes they come from (leaves ``(E, …)``)."""
+        results = self.play(team, env_params, keys)
+        return (
+            jnp.mean(results.returns, axis=0),
+            jnp.mean(results.info.objective),
+            results,
+        )
+
+
+def generation_episodes(results: EpisodeResult) -> EpisodeMetrics:
+    """The standard episode metrics of every episode a generation played.
+
+    Args:
+        results: episode results with any number of leading batch axes (teams, episodes);
+            they are flattened into one batch of whole episodes.
+    """
+    batch = results.length.ndim
+    flat = jax.tree_util.tree_map(lambda x: jnp.reshape(x, (-1, *jnp.shape(x)[batch:])), results)
+    return episode_metrics(flat.returns, flat.length, flat.info)
 
 
 def evaluation_keys(seed: int, n_episodes: int) -> Array:
