@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from spacemarl.algos.api import Metrics
+from spacemarl.core.params import check_int
 from spacemarl.pipeline.evaluate import info_fields
 
 
@@ -45,6 +46,7 @@ def block_means(
         weights: ``(S, U)`` non-negative weights (episodes finished); a block whose weights
             sum to 0 takes the plain mean of its values.
     """
+    check_int("block_means", "log_every", log_every, 1)
     seeds, updates = values.shape
     points = math.ceil(updates / log_every)
     pad = points * log_every - updates
@@ -94,6 +96,36 @@ def learning_curves(metrics: Metrics, log_every: int) -> dict[str, Any]:
             for name, leaf in info_fields(metrics.learner).items()
         },
     }
+
+
+def backfill_unfinished(values: Any, finished: Any) -> np.ndarray:
+    """A per-episode curve with the points before a seed's first finished episode filled.
+
+    :func:`learning_curves` gives a point in which no episode finished the last measured value,
+    and 0 before the first episode of a seed ended (no episode measured those zeros). Where a
+    reading of the curve's first points would mistake those zeros for a level (the initial
+    level of a curve, its area), fill them with the seed's first measured value instead; a
+    seed in which no episode ever finished keeps its zeros.
+
+    Args:
+        values: ``(seeds, points)`` a curve of ``learning_curves(...)["episodes"]``.
+        finished: ``(seeds, points)`` its ``finished`` counts.
+
+    Returns:
+        ``(seeds, points)`` float64.
+    """
+    out = np.array(values, dtype=np.float64)
+    counts = np.asarray(finished)
+    if out.ndim != 2 or counts.shape != out.shape:
+        raise ValueError(
+            f"backfill_unfinished: values {out.shape} and finished {counts.shape} must be the "
+            "same (seeds, points) shape"
+        )
+    for row, done in zip(out, counts, strict=True):
+        measured = np.flatnonzero(done > 0)
+        if measured.size:
+            row[: measured[0]] = row[measured[0]]
+    return out
 
 
 def _block_sizes(updates: int, log_every: int) -> np.ndarray:

@@ -29,13 +29,14 @@ from spacemarl.algos.api import (
     registered_algorithms,
 )
 from spacemarl.core.env import MultiAgentEnv
-from spacemarl.core.params import check_int
+from spacemarl.core.params import param, validate_fields
 from spacemarl.core.registry import make, registered
 from spacemarl.core.registry import spec as env_entry
 from spacemarl.storage import to_jsonable
 
 Array = jax.Array
 SPEC_FORMAT = "spacemarl.run-spec/1"
+INT_FIELDS = ("seeds", "updates", "chunk", "log_every", "seed", "eval_episodes", "eval_seed")
 
 
 def _plain_json(owner: str, value: Any) -> Any:
@@ -70,21 +71,28 @@ class RunSpec:
         eval_seed: seed of the fixed evaluation keys (never used for training).
     """
 
-    env_id: str
-    algo: str
-    preset: str | None = None
+    env_id: str = param("rover-v0", "registered environment id (spacemarl envs)")
+    algo: str = param("ccea", "registered learner")
+    preset: str | None = param(None, "named scenario of the environment (default: its default)")
     overrides: Mapping[str, Any] = field(default_factory=dict)
     config: Mapping[str, Any] = field(default_factory=dict)
-    seeds: int = 4
-    updates: int = 100
-    chunk: int = 25
-    log_every: int = 1
-    seed: int = 0
-    eval_episodes: int = 8
-    eval_seed: int = 1234
+    seeds: int = param(4, "seeds trained at once (vmapped)", low=1, high=1_000_000)
+    updates: int = param(100, "training budget in updates (generations)", low=1, high=10**12)
+    chunk: int = param(25, "updates per compiled call (progress, metrics, checkpoints)", low=1)
+    log_every: int = param(1, "learning-curve points average this many updates", low=1)
+    seed: int = param(0, "base seed of the training keys", low=0, high=2**31 - 1)
+    eval_episodes: int = param(
+        8, "fixed evaluation episodes per seed (the same for every method)", low=1, high=10**6
+    )
+    eval_seed: int = param(1234, "seed of the fixed evaluation keys", low=0, high=2**31 - 1)
 
     def __post_init__(self) -> None:
         owner = "RunSpec"
+        for name in INT_FIELDS:
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise ValueError(f"{owner}.{name} = {value!r} must be an integer")
+        validate_fields(self)  # the ranges of the param() declarations
         known = [entry.env_id for entry in registered()]
         if self.env_id not in known:
             raise ValueError(
@@ -108,13 +116,6 @@ class RunSpec:
             raise ValueError(f"{owner}.overrides = {self.overrides!r} must map names to values")
         if not isinstance(self.config, Mapping):
             raise ValueError(f"{owner}.config = {self.config!r} must map field names to values")
-        check_int(owner, "seeds", self.seeds, 1, 1_000_000)
-        check_int(owner, "updates", self.updates, 1, 10**12)
-        check_int(owner, "chunk", self.chunk, 1, 10**12)
-        check_int(owner, "log_every", self.log_every, 1, 10**12)
-        check_int(owner, "seed", self.seed, 0, 2**31 - 1)
-        check_int(owner, "eval_episodes", self.eval_episodes, 1, 1_000_000)
-        check_int(owner, "eval_seed", self.eval_seed, 0, 2**31 - 1)
         # the learner's own validation names the field; the stored form is complete and plain
         config = make_config(self.algo, dict(self.config))
         object.__setattr__(self, "config", _plain_json(f"{owner}.config", config_to_dict(config)))
