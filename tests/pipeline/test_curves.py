@@ -9,7 +9,7 @@ from flax import struct
 from pipeline.tiny import corridor_a2c
 from spacemarl.algos.api import EpisodeMetrics, Metrics
 from spacemarl.pipeline import learning_curves, train
-from spacemarl.pipeline.curves import block_ends, block_means
+from spacemarl.pipeline.curves import backfill_unfinished, block_ends, block_means
 
 
 def test_block_means_by_hand() -> None:
@@ -89,3 +89,13 @@ def test_curves_of_a_run_match_its_metrics() -> None:
     assert np.asarray(curves["episodes"]["returns"]).shape == (2, 2)
     with pytest.raises(ValueError, match="log_every = 0"):
         learning_curves(result.metrics, 0)
+
+
+def test_backfill_unfinished_by_hand() -> None:
+    values = [[0.0, 0.0, 3.0, 4.0], [5.0, 6.0, 7.0, 8.0], [0.0, 0.0, 0.0, 0.0]]
+    finished = [[0, 0, 2, 1], [1, 0, 0, 3], [0, 0, 0, 0]]
+    out = backfill_unfinished(values, finished)
+    np.testing.assert_array_equal(out[:2], [[3.0, 3.0, 3.0, 4.0], [5.0, 6.0, 7.0, 8.0]])
+    assert np.isnan(out[2]).all()  # never measured
+    with pytest.raises(ValueError, match=r"\(seeds, points\)"):
+        backfill_unfinished([1.0, 2.0], [1, 1])
