@@ -96,6 +96,6 @@ def test_backfill_unfinished_by_hand() -> None:
     finished = [[0, 0, 2, 1], [1, 0, 0, 3], [0, 0, 0, 0]]
     out = backfill_unfinished(values, finished)
     np.testing.assert_array_equal(out[:2], [[3.0, 3.0, 3.0, 4.0], [5.0, 6.0, 7.0, 8.0]])
-    assert np.isnan(out[2]).all()  # never measured
+    np.testing.assert_array_equal(out[2], 0.0)  # never measured: keeps its zeros
     with pytest.raises(ValueError, match=r"\(seeds, points\)"):
         backfill_unfinished([1.0, 2.0], [1, 1])

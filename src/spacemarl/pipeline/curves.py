@@ -128,34 +128,6 @@ def backfill_unfinished(values: Any, finished: Any) -> np.ndarray:
     return out
 
 
-def backfill_unfinished(values: Any, finished: Any) -> np.ndarray:
-    """``(seeds, points)`` episode curve with the points before a seed's first finished
-    episode replaced by its first measured value.
-
-    Until a seed's first training episode ends, its episode curves hold the metrics'
-    placeholder (zeros); a plot or a "first level" reads the first real measurement instead.
-    A seed whose episodes never finished has no measurement: its curve is NaN.
-
-    Args:
-        values: ``(seeds, points)`` an episode curve of :func:`learning_curves`.
-        finished: ``(seeds, points)`` its ``episodes.finished`` counts.
-    """
-    out = np.array(values, dtype=np.float64)
-    counts = np.asarray(finished)
-    if out.shape != counts.shape or out.ndim != 2:
-        raise ValueError(
-            f"backfill_unfinished: values {out.shape} and finished {counts.shape} must both be "
-            "(seeds, points)"
-        )
-    for seed in range(out.shape[0]):
-        measured = np.flatnonzero(counts[seed] > 0)
-        if measured.size == 0:
-            out[seed] = np.nan
-        else:
-            out[seed, : measured[0]] = out[seed, measured[0]]
-    return out
-
-
 def _block_sizes(updates: int, log_every: int) -> np.ndarray:
     ends = np.asarray(block_ends(updates, log_every))
     return np.diff(np.concatenate([[0], ends])).astype(np.float64)
