@@ -12,11 +12,12 @@ Presets (Claus & Boutilier 1998, two agents, three actions):
        -30    7    6
          0    0    5
 
-  The optimum is 11 at (0, 0), but each of its actions risks −30 if the partner is off by
-  one. Against a uniformly random partner the row means are −6.3, −5.7 and 1.7
-  (:meth:`MatrixGameEnv.mean_payoff_vs_uniform`), so an independent learner is first drawn to
-  action 2 and the pair typically settles on (2, 2) = 5 or (1, 1) = 7: the optimum needs
-  coordination (a joint value, a centralised critic or optimistic updates).
+  (agent 0 picks the row, agent 1 the column). The optimum is 11 at (0, 0), but each of its
+  actions risks −30 if the partner is off by one. Against a uniformly random partner agent 0's
+  row means are −6.3, −5.7 and 1.7 and agent 1's column means −6.3, −7.7 and 3.7
+  (:meth:`MatrixGameEnv.mean_payoff_vs_uniform`), so independent learners are first drawn to
+  action 2 and the pair typically settles on (2, 2) = 5 or the equilibrium (1, 1) = 7: the
+  optimum needs coordination (a joint value, a centralised critic or optimistic updates).
 - ``penalty``: the penalty game with k = −100 ::
 
         10    0  -100
