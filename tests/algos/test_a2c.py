@@ -60,12 +60,13 @@ def _train_vmapped(env_id: str, preset: str, config: A2CConfig, n: int) -> dict[
     env, params = make(env_id, preset)
     algo = A2C(env, config)
     keys = jax.random.split(jax.random.PRNGKey(0), SEEDS)
-    states, metrics = jax.jit(jax.vmap(lambda k: algo._run(algo.init(k, params), n)))(keys)
+    states, metrics = jax.jit(jax.vmap(lambda k: algo.run(algo.init(k, params), n)))(keys)
     evals = [evaluate(env, params, algo.policy(_seed(states, i)), EVAL_KEYS) for i in range(SEEDS)]
     return {
         "env": env,
         "params": params,
         "algo": algo,
+        "run": jax.jit(algo.run, static_argnums=1),
         "keys": keys,
         "states": states,
         "metrics": metrics,
@@ -86,9 +87,9 @@ def corridor() -> dict[str, Any]:
 @pytest.fixture(scope="module")
 def chunked(corridor: dict[str, Any]) -> Any:
     """Each seed run on its own, in chunks of CHUNK updates (one compiled ``run``)."""
-    algo, params = corridor["algo"], corridor["params"]
+    algo, params, run = corridor["algo"], corridor["params"], corridor["run"]
     return [
-        run_chunked(algo.run, algo.init(key, params), CORRIDOR_UPDATES, CHUNK, progress=False)
+        run_chunked(run, algo.init(key, params), CORRIDOR_UPDATES, CHUNK, progress=False)
         for key in corridor["keys"]
     ]
 
@@ -102,7 +103,9 @@ def test_bandit_greedy_policy_pulls_best_allowed_arm_every_seed(bandit: dict[str
     for i in range(SEEDS):
         state = _seed(states, i)
         act = algo.policy(state)
-        np.testing.assert_array_equal(np.asarray(act(obs, EVAL_KEYS[0], params.arm_mask)), best)
+        actions, carry = act(obs, EVAL_KEYS[0], params.arm_mask, ())
+        np.testing.assert_array_equal(np.asarray(actions), best)
+        assert carry == ()
         logits, value = algo.network.apply(state.params, obs)
         probs = np.asarray(jax.nn.softmax(jnp.where(params.arm_mask, logits, -1e9)))
         assert np.all(probs[[0, 1], best] > 0.9)
@@ -122,19 +125,39 @@ def test_corridor_greedy_return_is_optimal_every_seed(corridor: dict[str, Any]) 
 
 def test_masked_actions_never_taken(bandit: dict[str, Any], corridor: dict[str, Any]) -> None:
     for run in (bandit, corridor):
-        assert int(np.sum(run["metrics"].forbidden_actions)) == 0
-    assert int(corridor["metrics"].episodes[:, -1].min()) > 1000
+        assert int(np.sum(run["metrics"].learner.forbidden_actions)) == 0
+    assert int(np.sum(corridor["metrics"].episodes.finished, axis=1).min()) > 1000
+
+
+def test_stochastic_policy_samples_the_masked_softmax(bandit: dict[str, Any]) -> None:
+    env, params, algo = bandit["env"], bandit["params"], bandit["algo"]
+    state = _seed(bandit["states"], 0)
+    n = 20_000
+    obs = jnp.ones((n, env.num_agents, 1), jnp.float32)
+    mask = jnp.broadcast_to(params.arm_mask, (n, *params.arm_mask.shape))
+    keys = jax.random.split(jax.random.PRNGKey(7), n)
+    act = algo.make_policy(algo.policy_params(state), deterministic=False)
+    actions = np.asarray(jax.jit(jax.vmap(lambda o, k, m: act(o, k, m, ())[0]))(obs, keys, mask))
+    logits, _ = algo.network.apply(state.params, obs[0])
+    probs = np.asarray(jax.nn.softmax(jnp.where(params.arm_mask, logits, -1e9)))
+    for agent in range(env.num_agents):
+        freq = np.bincount(actions[:, agent], minlength=probs.shape[-1]) / n
+        # binomial std over 2e4 draws ≤ 0.0036
+        np.testing.assert_allclose(freq, probs[agent], atol=0.015)
+    assert np.all(np.asarray(params.arm_mask)[np.arange(env.num_agents), actions])
 
 
 def test_entropy_falls_and_metrics_have_update_axis(corridor: dict[str, Any]) -> None:
     m = corridor["metrics"]
-    assert m.episode_return.shape == (SEEDS, CORRIDOR_UPDATES, 2)
-    entropy = np.asarray(m.entropy)
+    assert m.episodes.returns.shape == (SEEDS, CORRIDOR_UPDATES, 2)
+    # 16 environments × 5 steps per update
+    np.testing.assert_array_equal(np.asarray(m.learner.env_steps[0, :2]), [80, 160])
+    entropy = np.asarray(m.learner.entropy)
     # uniform over 3 actions at first (small policy head), and almost uniform is ln 3 ≈ 1.0986;
     # where the dash is masked (cell 2) the maximum is ln 2, so the team mean starts just below
     assert np.all(entropy[:, 0] > 0.95) and np.all(entropy[:, 0] <= np.log(3) + 1e-5)
     assert np.all(entropy[:, -1] < entropy[:, 0] - 0.3)
-    np.testing.assert_allclose(np.asarray(m.episode_return[:, -20:]).mean(), 0.7, atol=0.05)
+    np.testing.assert_allclose(np.asarray(m.episodes.returns[:, -20:]).mean(), 0.7, atol=0.05)
 
 
 # -- contract --------------------------------------------------------------------------------
@@ -147,7 +170,7 @@ def test_vmapped_seeds_equal_individual_seeds(corridor: dict[str, Any], chunked:
 def test_same_key_same_result(corridor: dict[str, Any], chunked: Any) -> None:
     algo, params, key = corridor["algo"], corridor["params"], corridor["keys"][0]
     state, _ = run_chunked(
-        algo.run, algo.init(key, params), CORRIDOR_UPDATES, CHUNK, progress=False
+        corridor["run"], algo.init(key, params), CORRIDOR_UPDATES, CHUNK, progress=False
     )
     _assert_trees(state, chunked[0][0], exact=True)
     mine = np.asarray(jax.tree_util.tree_leaves(state.params)[0])
@@ -157,15 +180,14 @@ def test_same_key_same_result(corridor: dict[str, Any], chunked: Any) -> None:
 
 def test_resume_is_bit_identical(corridor: dict[str, Any], chunked: Any, tmp_path: Path) -> None:
     algo, params, key = corridor["algo"], corridor["params"], corridor["keys"][0]
+    run = corridor["run"]
     state, first = run_chunked(
-        algo.run, algo.init(key, params), CORRIDOR_UPDATES, CHUNK, progress=False, max_chunks=1
+        run, algo.init(key, params), CORRIDOR_UPDATES, CHUNK, progress=False, max_chunks=1
     )
     save_pytree(tmp_path / "a2c.msgpack", state)
     del state
     restored = load_pytree(tmp_path / "a2c.msgpack", algo.init(jax.random.PRNGKey(5), params))
-    state, rest = run_chunked(
-        algo.run, restored, CORRIDOR_UPDATES, CHUNK, progress=False, start=CHUNK
-    )
+    state, rest = run_chunked(run, restored, CORRIDOR_UPDATES, CHUNK, progress=False, start=CHUNK)
     full_state, full_metrics = chunked[0]
     _assert_trees(state, full_state, exact=True)
     merged = jax.tree_util.tree_map(lambda a, b: np.concatenate([a, b]), first, rest)
@@ -204,11 +226,11 @@ def test_loss_terms_by_hand() -> None:
     # A_1 = r_1 + γ V'_1 − V_1 and A_0 = r_0 + γ r_1 + γ² V'_1 − V_0
     adv = np.array([r[0] + g * r[1] + g * g * nv[1] - v[0], r[1] + g * nv[1] - v[1]])
     ret = adv + v
-    logp_all = np.asarray(jax.nn.log_softmax(jnp.where(rollout.mask, logits, -1e9)))[:, 0, 0]
+    logp_all = np.asarray(jax.nn.log_softmax(jnp.where(rollout.action_mask, logits, -1e9)))[:, 0, 0]
     a = np.asarray(rollout.actions)[:, 0, 0]
     logp = logp_all[np.arange(2), a]
     p = np.exp(logp_all)
-    mask = np.asarray(rollout.mask)[:, 0, 0]
+    mask = np.asarray(rollout.action_mask)[:, 0, 0]
     entropy = -np.sum(np.where(mask, p * logp_all, 0.0), axis=-1)
     np.testing.assert_allclose(float(pg), -np.mean(logp * adv), rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(float(vl), np.mean((ret - v) ** 2), rtol=1e-5, atol=1e-6)

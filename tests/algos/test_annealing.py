@@ -17,7 +17,7 @@ from spacemarl.algos.annealing import (
     geometric_temperature,
     metropolis_accept,
 )
-from spacemarl.algos.common.rollout import run_episode
+from spacemarl.algos.common.evaluation import evaluate
 from spacemarl.core.params import field_docs
 
 
@@ -139,10 +139,11 @@ def tiny_runs(two_rover_task: tuple[SimulatedAnnealing, object]) -> dict[str, ob
     batched_run = jax.jit(jax.vmap(lambda s: algo.run(s, 6)))
     out_a, metrics_a = batched_run(states)
     out_b, _ = batched_run(states)
+    run = jax.jit(algo.run, static_argnums=1)
     state = algo.init(keys[1], params)
     chunked_states, chunked_metrics = [state], []
     for _ in range(6):
-        state, metrics = algo.run(state, 1)
+        state, metrics = run(state, 1)
         chunked_states.append(state)
         chunked_metrics.append(metrics)
     return {
@@ -159,10 +160,12 @@ def tiny_runs(two_rover_task: tuple[SimulatedAnnealing, object]) -> dict[str, ob
 def test_run_is_deterministic_vmaps_over_seeds_and_resumes_exactly(
     tiny_runs: dict[str, Any],
 ) -> None:
-    out_a, out_b, metrics_a = tiny_runs["out_a"], tiny_runs["out_b"], tiny_runs["metrics_a"]
+    out_a, out_b = tiny_runs["out_a"], tiny_runs["out_b"]
+    metrics_a = tiny_runs["metrics_a"].learner
     np.testing.assert_array_equal(np.asarray(out_a.team), np.asarray(out_b.team))
     # seed 1 of the vmapped run == the same seed run alone, one iteration per call
-    single, metrics_single = tiny_runs["chunked_states"][-1], tiny_runs["chunked_metrics"]
+    single = tiny_runs["chunked_states"][-1]
+    metrics_single = tiny_runs["chunked_metrics"].learner
     np.testing.assert_allclose(
         np.asarray(out_a.team[1]), np.asarray(single.team), rtol=1e-5, atol=1e-5
     )
@@ -177,10 +180,21 @@ def test_run_is_deterministic_vmaps_over_seeds_and_resumes_exactly(
     # the schedule in the run is the hand-computed one: max(0.002 · 0.9^t, 0.001)
     expected = np.maximum(0.002 * 0.9 ** np.arange(6), 0.001)
     np.testing.assert_allclose(np.asarray(metrics_single.temperature), expected, rtol=1e-5)
+    # the episode part covers the iteration's team episodes: the current team and 2 proposals,
+    # one episode each. Agent i's mean return is (current_i + c_i¹ + c_i²) / 3 where its best
+    # proposal has max(c_i¹, c_i²) and D-credits are ≥ 0, so it lies between
+    # (current_i + best_i) / 3 and (current_i + 2 best_i) / 3
+    episodes = tiny_runs["chunked_metrics"].episodes
+    np.testing.assert_array_equal(np.asarray(episodes.finished), np.full(6, 3))
+    returns = np.asarray(episodes.returns)  # (6, 2)
+    current = np.asarray(metrics_single.current_credit)
+    best = np.asarray(metrics_single.proposed_credit)
+    assert np.all(returns >= (current + best) / 3 - 1e-6)
+    assert np.all(returns <= (current + 2 * best) / 3 + 1e-6)
 
 
 def test_acceptance_in_the_run_follows_the_metropolis_rule(tiny_runs: dict[str, Any]) -> None:
-    metrics = tiny_runs["metrics_a"]
+    metrics = tiny_runs["metrics_a"].learner
     delta = np.asarray(metrics.proposed_credit - metrics.current_credit)
     accepted = np.asarray(metrics.accepted) > 0
     # every improvement (Δ ≥ 0) was accepted; rejections only ever hit worse proposals
@@ -191,7 +205,7 @@ def test_acceptance_in_the_run_follows_the_metropolis_rule(tiny_runs: dict[str, 
         np.asarray(metrics.acceptance_rate), accepted.mean(axis=-1), rtol=1e-6
     )
     # a rejected agent keeps its network exactly; the others take their proposal
-    states, chunked = tiny_runs["chunked_states"], tiny_runs["chunked_metrics"]
+    states, chunked = tiny_runs["chunked_states"], tiny_runs["chunked_metrics"].learner
     rejections = 0
     for t in range(6):
         kept = np.all(np.asarray(states[t + 1].team) == np.asarray(states[t].team), axis=-1)
@@ -206,20 +220,21 @@ def test_champion_objective_is_the_policy_on_the_evaluation_keys(
 ) -> None:
     algo, params = two_rover_task
     env, state = algo.env, tiny_runs["chunked_states"][-1]
+    np.testing.assert_array_equal(np.asarray(algo.policy_params(state)), np.asarray(state.team))
     policy = algo.policy(state)
-    results = jax.jit(jax.vmap(lambda k: run_episode(env, params, policy, k)))(
-        algo.evaluation_keys()
-    )
+    results = jax.jit(lambda keys: evaluate(env, params, policy, keys))(algo.evaluation_keys())
     np.testing.assert_allclose(
         float(jnp.mean(results.info.objective)),
-        float(tiny_runs["chunked_metrics"].champion_objective[-1]),
+        float(tiny_runs["chunked_metrics"].learner.champion_objective[-1]),
         rtol=1e-5,
     )
     obs = jax.random.uniform(jax.random.PRNGKey(3), (env.num_agents, algo.network.sizes[0]))
-    actions = policy(obs, jax.random.PRNGKey(1))
-    np.testing.assert_array_equal(
-        np.asarray(actions), np.asarray(policy(obs, jax.random.PRNGKey(2)))
-    )  # deterministic: the key is unused
+    mask = jnp.ones((env.num_agents, 1), bool)
+    actions, _ = policy(obs, jax.random.PRNGKey(1), mask, ())
+    again, _ = policy(obs, jax.random.PRNGKey(2), mask, ())
+    np.testing.assert_array_equal(np.asarray(actions), np.asarray(again))  # the key is unused
+    sampled, _ = algo.policy(state, deterministic=False)(obs, jax.random.PRNGKey(1), mask, ())
+    np.testing.assert_array_equal(np.asarray(actions), np.asarray(sampled))  # one policy
     assert actions.shape == (env.num_agents, 2)
     assert bool(jnp.all(jnp.abs(actions) <= 1.0))
 
@@ -235,6 +250,6 @@ def test_learning_threshold_on_paper_fig4_with_difference_rewards() -> None:
     keys = jax.random.split(jax.random.PRNGKey(7), 4)
     states = jax.vmap(algo.init, in_axes=(0, None))(keys, params)
     _, metrics = jax.jit(jax.vmap(lambda s: algo.run(s, 60)))(states)
-    curve = np.asarray(metrics.champion_objective).mean(axis=0)  # mean over 4 seeds
+    curve = np.asarray(metrics.learner.champion_objective).mean(axis=0)  # mean over 4 seeds
     assert np.all(np.isfinite(curve))
     assert curve[-3:].mean() > 1.5 * curve[:3].mean(), curve

@@ -1,4 +1,5 @@
-"""CCEA: operators by hand, the contract (jit, vmap, determinism) and a learning threshold."""
+"""CCEA: operators by hand, the protocol (jit, vmap, determinism, policy, episode metrics) and
+a learning threshold."""
 
 from __future__ import annotations
 
@@ -9,7 +10,11 @@ import pytest
 
 import spacemarl
 from spacemarl.algos.ccea import CCEA, CCEAConfig
-from spacemarl.algos.common.evolution import gaussian_mutation, tournament_with_elite
+from spacemarl.algos.common.evolution import (
+    NetworkTeam,
+    gaussian_mutation,
+    tournament_with_elite,
+)
 from spacemarl.algos.common.networks import FlatMLP, output_to_action
 from spacemarl.core.params import field_docs
 from spacemarl.core.spaces import Box, Discrete
@@ -135,17 +140,80 @@ def test_run_is_deterministic_and_vmaps_over_seeds(two_rover_task: tuple[CCEA, o
     out_a, metrics_a = batched_run(states)
     out_b, _ = batched_run(states)
     np.testing.assert_array_equal(np.asarray(out_a.populations), np.asarray(out_b.populations))
-    single, metrics_single = algo.run(algo.init(keys[1], params), 3)
+    single, metrics_single = jax.jit(algo.run, static_argnums=1)(algo.init(keys[1], params), 3)
     np.testing.assert_allclose(
         np.asarray(out_a.populations[1]), np.asarray(single.populations), rtol=1e-5, atol=1e-5
     )
     np.testing.assert_allclose(
-        np.asarray(metrics_a.champion_objective[1]),
-        np.asarray(metrics_single.champion_objective),
+        np.asarray(metrics_a.learner.champion_objective[1]),
+        np.asarray(metrics_single.learner.champion_objective),
         rtol=1e-5,
     )
-    assert metrics_a.champion_objective.shape == (2, 3)
+    assert metrics_a.learner.champion_objective.shape == (2, 3)
     assert int(out_a.generation[0]) == 3
+    # the episode part covers the generation's 16 team episodes (one each): its mean return is
+    # every sub-population's mean fitness (a network's fitness is its agent's return in its
+    # team), and its mean objective the teams' mean objective
+    episodes, learner = metrics_single.episodes, metrics_single.learner
+    np.testing.assert_array_equal(np.asarray(episodes.finished), [16, 16, 16])
+    np.testing.assert_array_equal(np.asarray(episodes.lengths), [12.0, 12.0, 12.0])
+    np.testing.assert_allclose(
+        np.asarray(episodes.returns), np.asarray(learner.mean_fitness), rtol=1e-5, atol=1e-7
+    )
+    np.testing.assert_allclose(
+        np.asarray(episodes.info.objective), np.asarray(learner.mean_objective), rtol=1e-5
+    )
+    # the weights' root-mean-square per sub-population, the diagnostic that shows NaN weights
+    np.testing.assert_allclose(
+        np.asarray(learner.weight_rms[-1]),
+        np.sqrt(np.mean(np.asarray(single.populations) ** 2, axis=(1, 2))),
+        rtol=1e-5,
+    )
+    # the trained policy is the champion team, row 0 of every population
+    team = algo.policy_params(single)
+    np.testing.assert_array_equal(np.asarray(team), np.asarray(single.populations[:, 0]))
+    assert team.shape == (2, algo.network.num_params)
+
+
+def test_policy_is_the_team_policy_and_both_variants_agree(
+    two_rover_task: tuple[CCEA, object],
+) -> None:
+    algo, params = two_rover_task
+    env = algo.env
+    state = algo.init(jax.random.PRNGKey(3), params)
+    team = algo.policy_params(state)
+    obs = jax.random.uniform(jax.random.PRNGKey(4), (env.num_agents, algo.network.sizes[0]))
+    mask = jnp.ones((env.num_agents, 1), bool)
+    greedy, carry = algo.make_policy(team, deterministic=True)(obs, jax.random.PRNGKey(0), mask, ())
+    sampled, _ = algo.make_policy(team, deterministic=False)(obs, jax.random.PRNGKey(1), mask, ())
+    np.testing.assert_array_equal(np.asarray(greedy), np.asarray(sampled))
+    assert carry == ()
+    np.testing.assert_array_equal(
+        np.asarray(greedy), np.asarray(algo.team_policy(team)(obs, jax.random.PRNGKey(0)))
+    )
+    # by hand: agent i's action is 2 σ(network_i(obs_i)) − 1
+    for i in range(env.num_agents):
+        out = algo.network.apply(team[i], obs[i])
+        np.testing.assert_allclose(np.asarray(greedy[i]), np.asarray(2 * out - 1), rtol=1e-5)
+
+
+def test_discrete_actions_take_the_best_allowed_output() -> None:
+    env, _ = spacemarl.make("corridor-v0", "team")
+    # the corridor reports no system objective: CCEA is refused there …
+    with pytest.raises(ValueError, match=r"ccea on corridor .*info\.objective"):
+        CCEA(env)
+    # … but the shared team network maps outputs to the best allowed Discrete action
+    team = NetworkTeam.for_env(env, hidden_size=4, activation="sigmoid")
+    theta = jax.random.normal(jax.random.PRNGKey(0), (env.num_agents, team.network.num_params))
+    obs = jax.random.uniform(jax.random.PRNGKey(1), (env.num_agents, team.network.sizes[0]))
+    out = np.asarray(jax.vmap(team.network.apply)(theta, obs))  # (2, 3)
+    top = out.argmax(axis=-1)
+    mask = np.ones_like(out, bool)
+    mask[np.arange(env.num_agents), top] = False  # forbid each agent's favourite
+    actions, _ = team.act(theta)(obs, jax.random.PRNGKey(2), jnp.asarray(mask), ())
+    np.testing.assert_array_equal(np.asarray(actions), np.where(mask, out, -np.inf).argmax(-1))
+    unmasked = team.actions(theta, obs)
+    np.testing.assert_array_equal(np.asarray(unmasked), top)
 
 
 def test_learning_threshold_on_paper_fig4_with_difference_rewards() -> None:
@@ -155,7 +223,7 @@ def test_learning_threshold_on_paper_fig4_with_difference_rewards() -> None:
     keys = jax.random.split(jax.random.PRNGKey(7), 3)
     states = jax.vmap(algo.init, in_axes=(0, None))(keys, params)
     _, metrics = jax.jit(jax.vmap(lambda s: algo.run(s, 20)))(states)
-    curve = np.asarray(metrics.champion_objective).mean(axis=0)  # mean over 3 seeds
+    curve = np.asarray(metrics.learner.champion_objective).mean(axis=0)  # mean over 3 seeds
     assert np.all(np.isfinite(curve))
     assert curve[-3:].mean() > 1.5 * curve[:3].mean(), curve
     assert curve[-1] > 7.0, curve

@@ -221,9 +221,7 @@ def test_a_learner_without_known_answer_fails(monkeypatch: pytest.MonkeyPatch) -
         (KeepsStateOutside, "vmapped seed 0 vs alone|resumed vs uninterrupted state"),
     ],
 )
-def test_broken_learners_are_caught(
-    bandit: tuple[Any, Any], cls: type[Tiny], message: str
-) -> None:
+def test_broken_learners_are_caught(bandit: tuple[Any, Any], cls: type[Tiny], message: str) -> None:
     env, params = bandit
     with pytest.raises(AlgorithmCheckError, match=message):
         check_algorithm(cls(env), env_params=params, seeds=2, updates=4)

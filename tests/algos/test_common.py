@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -11,7 +12,15 @@ import pytest
 
 import spacemarl
 from spacemarl.algos.common.driver import run_chunked
-from spacemarl.algos.common.rollout import record_episode, run_episode
+from spacemarl.algos.common.rollout import (
+    observation_actor,
+    play_episode,
+    record_episode,
+    run_episode,
+    stateless_actor,
+    team_act,
+)
+from spacemarl.envs.rover.env import RoverEnv
 from spacemarl.envs.rover.heuristics import heuristic_policy
 from spacemarl.storage import load_pytree, save_pytree
 
@@ -63,7 +72,7 @@ def test_run_episode_sums_rewards_to_the_episodic_credit() -> None:
     np.testing.assert_allclose(
         np.asarray(result.returns), np.asarray(result.info.credit), rtol=1e-5, atol=1e-6
     )
-    states, steps = record_episode(env, params, policy, jax.random.PRNGKey(0))
+    states, steps = record_episode(env, params, team_act(policy), jax.random.PRNGKey(0))
     assert states.positions.shape == (11, env.num_agents, 2)
     np.testing.assert_allclose(
         float(steps.info.objective[-1]), float(result.info.objective), rtol=1e-6
@@ -72,10 +81,7 @@ def test_run_episode_sums_rewards_to_the_episodic_credit() -> None:
 
 def test_heuristic_reaches_more_than_random_in_run_episode() -> None:
     env, params = spacemarl.make("rover-v0", reward="global")
-    greedy = jax.jit(
-        lambda k: record_episode(env, params, lambda o, kk: jnp.zeros((env.num_agents, 2)), k)
-    )
-    del greedy
+    assert isinstance(env, RoverEnv)
     state, ts = env.reset(jax.random.PRNGKey(0), params)
     step = jax.jit(env.step_env)
     for t in range(env.max_steps):
@@ -83,7 +89,7 @@ def test_heuristic_reaches_more_than_random_in_run_episode() -> None:
     assert float(ts.info.objective) > 10.0  # most of the 12 small POIs and the big one
 
 
-def _reference_episode(env, params, policy, key):  # type: ignore[no-untyped-def]
+def _reference_episode(env, params, policy, key):
     """The literal rollout: ``env.step`` (with auto-reset) and masking after the end."""
     key_reset, key_run = jax.random.split(key)
     state, ts = env.reset(key_reset, params)
@@ -119,20 +125,43 @@ def test_run_episode_plays_the_episode_env_step_plays() -> None:
     assert int(result.length) == length == 8
     np.testing.assert_allclose(np.asarray(result.returns), returns, rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(float(result.info.objective), objective, rtol=1e-6)
-    _, steps = record_episode(env, params, policy, key)
+    _, steps = record_episode(env, params, team_act(policy), key)
     np.testing.assert_allclose(float(steps.info.objective[-1]), objective, rtol=1e-6)
+
+
+def test_play_episode_threads_the_policy_carry() -> None:
+    """A counting carry: the policy sees 0, 1, … and moves by it; the final reward reflects it."""
+    env, params = spacemarl.make("rover-v0", reward="global", max_steps=6)
+
+    def act(
+        obs: jax.Array, key: jax.Array, mask: jax.Array, carry: jax.Array
+    ) -> tuple[jax.Array, jax.Array]:
+        speed = jnp.where(carry >= 3, 0.0, 1.0)  # stand still from the fourth step on
+        return jnp.full((env.num_agents, 2), speed), carry + 1
+
+    key = jax.random.PRNGKey(2)
+    stepped = jax.jit(lambda k: play_episode(env, params, observation_actor(act), k, jnp.int32(0)))
+    result = stepped(key)
+
+    # the same episode with a carry-free policy that stops at the same step
+    def scripted(state: Any, ts: Any, k: jax.Array) -> jax.Array:
+        return jnp.full((env.num_agents, 2), jnp.where(state.time >= 3, 0.0, 1.0))
+
+    reference = jax.jit(lambda k: play_episode(env, params, stateless_actor(scripted), k))(key)
+    np.testing.assert_allclose(np.asarray(result.returns), np.asarray(reference.returns))
+    states, _ = record_episode(env, params, act, key, jnp.int32(0))
+    moves = np.linalg.norm(np.diff(np.asarray(states.positions), axis=0), axis=-1)
+    assert np.all(moves[3:] == 0.0) and np.all(moves[:3] > 0.0)
 
 
 def test_play_episode_ends_at_an_environments_own_truncation() -> None:
     """EOS ends an episode at its capture cap (a truncation before ``max_steps``)."""
-    from spacemarl.algos.common.rollout import play_episode
     from spacemarl.envs.eos import make_eos
     from spacemarl.envs.eos.heuristics import heuristic_policy as eos_heuristic
 
     env, params = make_eos("single")
-    result = jax.jit(
-        lambda k: play_episode(env, params, lambda s, ts, kk: eos_heuristic(env, s, params), k)
-    )(jax.random.PRNGKey(0))
+    actor = stateless_actor(lambda s, ts, kk: eos_heuristic(env, s, params))
+    result = jax.jit(lambda k: play_episode(env, params, actor, k))(jax.random.PRNGKey(0))
     assert int(result.info.captured_total) == 200  # the cap: 20 × the initial memory
     assert 0 < int(result.length) < env.max_steps
     assert int(result.info.length) == int(result.length)

@@ -1,4 +1,5 @@
-"""DQN / IQL: known answers on the bandit and the corridor, masking, determinism, vmap, resume."""
+"""DQN / IQL: known answers on the bandit and the corridor, masking, the ε-greedy policy,
+determinism, vmap, resume, and the refusal of continuous actions."""
 
 from __future__ import annotations
 
@@ -6,10 +7,12 @@ from pathlib import Path
 from typing import Any
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import spacemarl.envs  # noqa: F401  (registers the toy environments)
+from spacemarl.algos.api import make_algorithm
 from spacemarl.algos.common.driver import run_chunked
 from spacemarl.algos.common.evaluation import evaluate
 from spacemarl.algos.dqn import DQN, DQNConfig
@@ -73,12 +76,13 @@ def _train_vmapped(env_id: str, preset: str, config: DQNConfig, n: int) -> dict[
     env, params = make(env_id, preset)
     algo = DQN(env, config)
     keys = jax.random.split(jax.random.PRNGKey(0), SEEDS)
-    states, metrics = jax.jit(jax.vmap(lambda k: algo._run(algo.init(k, params), n)))(keys)
+    states, metrics = jax.jit(jax.vmap(lambda k: algo.run(algo.init(k, params), n)))(keys)
     evals = [evaluate(env, params, algo.policy(_seed(states, i)), EVAL_KEYS) for i in range(SEEDS)]
     return {
         "env": env,
         "params": params,
         "algo": algo,
+        "run": jax.jit(algo.run, static_argnums=1),
         "keys": keys,
         "states": states,
         "metrics": metrics,
@@ -99,11 +103,11 @@ def corridor() -> dict[str, Any]:
 @pytest.fixture(scope="module")
 def chunked(corridor: dict[str, Any]) -> Any:
     """Each seed run on its own, in chunks of CHUNK updates (one compiled ``run``)."""
-    algo, params = corridor["algo"], corridor["params"]
+    algo, params, run = corridor["algo"], corridor["params"], corridor["run"]
     out = []
     for key in corridor["keys"]:
         state, metrics = run_chunked(
-            algo.run, algo.init(key, params), CORRIDOR_UPDATES, CHUNK, progress=False
+            run, algo.init(key, params), CORRIDOR_UPDATES, CHUNK, progress=False
         )
         out.append((state, metrics))
     return out
@@ -117,7 +121,9 @@ def test_bandit_greedy_policy_pulls_best_allowed_arm_every_seed(bandit: dict[str
     obs = np.ones((env.num_agents, 1), np.float32)
     for i in range(SEEDS):
         act = algo.policy(_seed(states, i))
-        np.testing.assert_array_equal(np.asarray(act(obs, EVAL_KEYS[0], params.arm_mask)), best)
+        actions, carry = act(obs, EVAL_KEYS[0], params.arm_mask, ())
+        np.testing.assert_array_equal(np.asarray(actions), best)
+        assert carry == ()
         # learnt values are close to the arm means of the allowed arms
         q = np.asarray(algo.network.apply(_seed(states, i).params, obs))
         np.testing.assert_allclose(q[[0, 1], best], [0.75, 0.75], atol=0.1)
@@ -136,22 +142,48 @@ def test_corridor_greedy_return_is_optimal_every_seed(corridor: dict[str, Any]) 
 
 def test_masked_actions_never_taken(bandit: dict[str, Any], corridor: dict[str, Any]) -> None:
     for run in (bandit, corridor):
-        assert int(np.sum(run["metrics"].forbidden_actions)) == 0
+        assert int(np.sum(run["metrics"].learner.forbidden_actions)) == 0
     # the corridor's forbidden dash was offered often enough for the check to mean something
-    assert int(corridor["metrics"].episodes[:, -1].min()) > 100
+    assert int(np.sum(corridor["metrics"].episodes.finished, axis=1).min()) > 100
+
+
+def test_stochastic_policy_is_epsilon_greedy_at_epsilon_end(bandit: dict[str, Any]) -> None:
+    env, params, algo = bandit["env"], bandit["params"], bandit["algo"]
+    state = _seed(bandit["states"], 0)
+    best = env.best_arms(params)
+    n = 20_000
+    obs = jnp.ones((n, env.num_agents, 1), jnp.float32)
+    mask = jnp.broadcast_to(params.arm_mask, (n, *params.arm_mask.shape))
+    keys = jax.random.split(jax.random.PRNGKey(7), n)
+    act = algo.make_policy(algo.policy_params(state), deterministic=False)
+    actions = np.asarray(jax.jit(jax.vmap(lambda o, k, m: act(o, k, m, ())[0]))(obs, keys, mask))
+    assert np.all(np.asarray(params.arm_mask)[np.arange(env.num_agents), actions])
+    # explore with ε = epsilon_end = 0.05, uniformly over the 3 allowed arms: another arm than
+    # the greedy one with probability 0.05 · 2/3 ≈ 0.0333 (binomial std over 2e4 ≈ 0.0013)
+    off_greedy = np.mean(actions != best[None, :], axis=0)
+    np.testing.assert_allclose(off_greedy, 0.05 * 2 / 3, atol=0.006)
+
+
+def test_refuses_continuous_actions_naming_the_learner() -> None:
+    env, _ = make("rover-v0")
+    with pytest.raises(ValueError, match=r"dqn on rover .*continuous.*only in discrete"):
+        make_algorithm("dqn", env)
 
 
 def test_metrics_shapes_and_schedule(corridor: dict[str, Any]) -> None:
-    m = corridor["metrics"]
-    assert m.episode_return.shape == (SEEDS, CORRIDOR_UPDATES, 2)
-    assert m.loss.shape == (SEEDS, CORRIDOR_UPDATES)
-    eps = np.asarray(m.epsilon[0])
+    m, learner = corridor["metrics"], corridor["metrics"].learner
+    assert m.episodes.returns.shape == (SEEDS, CORRIDOR_UPDATES, 2)
+    assert learner.loss.shape == (SEEDS, CORRIDOR_UPDATES)
+    # 8 environments, one step each per update
+    np.testing.assert_array_equal(np.asarray(learner.env_steps[0, :3]), [8, 16, 24])
+    eps = np.asarray(learner.epsilon[0])
     assert eps[0] == pytest.approx(1.0)
     assert eps[-1] == pytest.approx(0.05)
     # no gradient step (so no ε decay) before learning_starts transitions are stored
-    first = int(np.argmax(np.asarray(m.buffer_size[0]) >= 64))
-    assert np.all(np.asarray(m.loss[0, :first]) == 0.0)
-    np.testing.assert_array_equal(np.asarray(m.buffer_size[0, :3]), [8, 16, 24])
+    first = int(np.argmax(np.asarray(learner.buffer_size[0]) >= 64))
+    assert np.all(np.asarray(learner.loss[0, :first]) == 0.0)
+    np.testing.assert_array_equal(np.asarray(learner.gradient_steps[0, :first]), 0)
+    np.testing.assert_array_equal(np.asarray(learner.buffer_size[0, :3]), [8, 16, 24])
 
 
 # -- contract --------------------------------------------------------------------------------
@@ -164,7 +196,7 @@ def test_vmapped_seeds_equal_individual_seeds(corridor: dict[str, Any], chunked:
 def test_same_key_same_result(corridor: dict[str, Any], chunked: Any) -> None:
     algo, params, key = corridor["algo"], corridor["params"], corridor["keys"][0]
     state, _ = run_chunked(
-        algo.run, algo.init(key, params), CORRIDOR_UPDATES, CHUNK, progress=False
+        corridor["run"], algo.init(key, params), CORRIDOR_UPDATES, CHUNK, progress=False
     )
     _assert_trees(state, chunked[0][0], exact=True)
     other = jax.tree_util.tree_leaves(chunked[1][0].params)[0]
@@ -175,15 +207,16 @@ def test_same_key_same_result(corridor: dict[str, Any], chunked: Any) -> None:
 
 def test_resume_is_bit_identical(corridor: dict[str, Any], chunked: Any, tmp_path: Path) -> None:
     algo, params, key = corridor["algo"], corridor["params"], corridor["keys"][0]
+    run = corridor["run"]
     state, first = run_chunked(
-        algo.run, algo.init(key, params), CORRIDOR_UPDATES, CHUNK, progress=False, max_chunks=2
+        run, algo.init(key, params), CORRIDOR_UPDATES, CHUNK, progress=False, max_chunks=2
     )
     save_pytree(tmp_path / "dqn.msgpack", state)
     del state
     template = algo.init(jax.random.PRNGKey(123), params)
     restored = load_pytree(tmp_path / "dqn.msgpack", template)
     state, rest = run_chunked(
-        algo.run, restored, CORRIDOR_UPDATES, CHUNK, progress=False, start=2 * CHUNK
+        run, restored, CORRIDOR_UPDATES, CHUNK, progress=False, start=2 * CHUNK
     )
     full_state, full_metrics = chunked[0]
     _assert_trees(state, full_state, exact=True)

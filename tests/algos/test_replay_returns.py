@@ -29,8 +29,9 @@ from spacemarl.algos.common.replay import (
 from spacemarl.algos.common.returns import gae, lambda_returns, nstep_returns
 from spacemarl.algos.common.targets import hard_update, soft_update, target_update
 from spacemarl.algos.common.team import TeamNetwork
-from spacemarl.algos.common.vec_env import EpisodeTracker
+from spacemarl.algos.common.vec_env import EpisodeTracker, episode_metrics
 from spacemarl.core.params import param
+from spacemarl.core.types import TimeStep
 
 
 # -- NumPy references ------------------------------------------------------------------------
@@ -281,15 +282,53 @@ def test_team_network_shared_and_independent() -> None:
     np.testing.assert_allclose(np.asarray(single_logits), np.asarray(logits[0]), rtol=1e-5)
 
 
-def test_episode_tracker() -> None:
-    tr = EpisodeTracker.create(2, 1)
-    tr = tr.update(jnp.array([[1.0], [2.0]]), jnp.array([False, True]))
-    tr = tr.update(jnp.array([[3.0], [4.0]]), jnp.array([True, False]))
-    np.testing.assert_allclose(np.asarray(tr.last_return[:, 0]), [4.0, 2.0])
-    np.testing.assert_array_equal(np.asarray(tr.last_length), [2, 1])
+def _vector_step(reward: list[list[float]], done: list[bool], score: list[float]) -> TimeStep:
+    """A vectorised time step of 2 environments × 1 agent with an ``info`` of one ``score``."""
+    r = jnp.asarray(reward, jnp.float32)
+    zeros = jnp.zeros((*r.shape, 1), jnp.float32)
+    ones = jnp.ones((*r.shape, 1), bool)
+    return TimeStep(
+        obs=zeros,
+        final_obs=zeros,
+        reward=r,
+        terminated=jnp.asarray(done),
+        truncated=jnp.zeros((r.shape[0],), bool),
+        alive=ones[..., 0],
+        action_mask=ones,
+        final_action_mask=ones,
+        info={"score": jnp.asarray(score, jnp.int32)},
+    )
+
+
+def test_episode_tracker_windows_by_hand() -> None:
+    tr = EpisodeTracker.create(_vector_step([[0.0], [0.0]], [False, False], [0, 0]))
+    # window 1: env 1 ends after one step (return 2, info 20), env 0 after two (1 + 3, info 30)
+    tr = tr.update(_vector_step([[1.0], [2.0]], [False, True], [10, 20]))
+    tr = tr.update(_vector_step([[3.0], [4.0]], [True, False], [30, 40]))
     np.testing.assert_allclose(np.asarray(tr.running_return[:, 0]), [0.0, 4.0])
-    assert int(tr.completed) == 2
-    np.testing.assert_allclose(np.asarray(tr.mean_return()), [3.0])
+    np.testing.assert_array_equal(np.asarray(tr.running_length), [0, 1])
+    tr, m = tr.metrics()
+    np.testing.assert_allclose(np.asarray(m.returns), [3.0])  # (4 + 2) / 2
+    assert float(m.lengths) == 1.5 and int(m.finished) == 2
+    assert float(m.info["score"]) == 25.0 and m.info["score"].dtype == jnp.float32
+    # window 2: nothing ends; the last window's means are repeated with finished = 0
+    tr = tr.update(_vector_step([[1.0], [1.0]], [False, False], [0, 0]))
+    tr, m = tr.metrics()
+    assert (float(m.returns[0]), float(m.lengths), int(m.finished)) == (3.0, 1.5, 0)
+    assert float(m.info["score"]) == 25.0
+    # window 3: env 1 ends its 3-step episode 4 + 1 + 2 = 7 (info 70)
+    tr = tr.update(_vector_step([[0.0], [2.0]], [False, True], [0, 70]))
+    tr, m = tr.metrics()
+    assert (float(m.returns[0]), float(m.lengths), int(m.finished)) == (7.0, 3.0, 1)
+    assert float(m.info["score"]) == 70.0
+    assert int(tr.completed) == 3
+
+
+def test_episode_metrics_of_whole_episodes() -> None:
+    returns = jnp.array([[1.0, 2.0], [3.0, 6.0], [5.0, 1.0]])  # 3 episodes × 2 agents
+    m = episode_metrics(returns, jnp.array([4, 5, 9]), {"captured": jnp.array([1, 2, 6])})
+    np.testing.assert_allclose(np.asarray(m.returns), [3.0, 3.0])
+    assert (float(m.lengths), int(m.finished), float(m.info["captured"])) == (6.0, 3, 3.0)
 
 
 # -- config validation -----------------------------------------------------------------------
@@ -321,4 +360,4 @@ class _Example:
 )
 def test_validate_config_messages(field: str, value: object, message: str) -> None:
     with pytest.raises(ValueError, match=message):
-        _Example(**{field: value})
+        _Example(**{field: value})  # type: ignore[arg-type]

@@ -146,6 +146,9 @@ class AnnealingMetrics:
         proposed_credit: ``(n_agents,)`` each agent's credit in its best proposed team.
         current_objective: ``()`` system objective of the team before acceptance on this
             iteration's episodes.
+        weight_rms: ``(n_agents,)`` root-mean-square weight of each agent's network after
+            acceptance (NaN weights would otherwise go unseen: a rover with NaN actions
+            observes nothing and scores 0).
     """
 
     champion_objective: Array
@@ -155,6 +158,7 @@ class AnnealingMetrics:
     current_credit: Array
     proposed_credit: Array
     current_objective: Array
+    weight_rms: Array
 
 
 def metropolis_accept(key: Array, delta: Array, temperature: Array | float) -> Array:
@@ -253,6 +257,7 @@ class SimulatedAnnealing(Algorithm[AnnealingState]):
             current_credit=current_credit,
             proposed_credit=proposed_credit,
             current_objective=objective[0],
+            weight_rms=jnp.sqrt(jnp.mean(jnp.square(team), axis=-1)),
         )
         new_state = dataclasses.replace(state, team=team, key=key, iteration=state.iteration + 1)
         return new_state, Metrics(generation_episodes(episodes), learner)

@@ -101,6 +101,9 @@ class CCEAMetrics:
         best_objective: ``()`` best team objective this generation.
         mean_fitness: ``(n_agents,)`` mean fitness per sub-population.
         best_fitness: ``(n_agents,)`` best fitness per sub-population.
+        weight_rms: ``(n_agents,)`` root-mean-square weight of each sub-population after
+            selection (NaN weights would otherwise go unseen: a rover with NaN actions
+            observes nothing and scores 0).
     """
 
     champion_objective: Array
@@ -108,6 +111,7 @@ class CCEAMetrics:
     best_objective: Array
     mean_fitness: Array
     best_fitness: Array
+    weight_rms: Array
 
 
 class CCEA(Algorithm[CCEAState]):
@@ -183,6 +187,7 @@ class CCEA(Algorithm[CCEAState]):
             best_objective=jnp.max(objective),
             mean_fitness=jnp.mean(fitness, axis=1),
             best_fitness=jnp.max(fitness, axis=1),
+            weight_rms=jnp.sqrt(jnp.mean(jnp.square(populations), axis=(1, 2))),
         )
         new_state = dataclasses.replace(
             state, populations=populations, key=key, generation=state.generation + 1

@@ -112,6 +112,9 @@ class NeuroevolutionMetrics:
         best_fitness: ``()`` best fitness.
         mean_objective: ``()`` mean system objective over the population's episodes.
         best_objective: ``()`` best system objective of a network this generation.
+        weight_rms: ``()`` root-mean-square weight of the population after the tournament
+            (NaN weights would otherwise go unseen: a rover with NaN actions observes nothing
+            and scores 0).
     """
 
     champion_objective: Array
@@ -119,6 +122,7 @@ class NeuroevolutionMetrics:
     best_fitness: Array
     mean_objective: Array
     best_objective: Array
+    weight_rms: Array
 
 
 def pair_tournament(
@@ -224,6 +228,7 @@ class Neuroevolution(Algorithm[NeuroevolutionState]):
             best_fitness=jnp.max(fitness),
             mean_objective=jnp.mean(objective),
             best_objective=jnp.max(objective),
+            weight_rms=jnp.sqrt(jnp.mean(jnp.square(population))),
         )
         new_state = dataclasses.replace(
             state,
