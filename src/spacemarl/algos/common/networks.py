@@ -2,6 +2,12 @@
 
 :class:`FlatMLP` keeps its weights in one flat vector, which is what evolutionary learners
 mutate, cross and store by the thousand: a population is simply ``(P, num_params)``.
+
+The gradient learners' flax modules: :class:`MLP` (DQN's Q-network, flax's default
+initialisation), :class:`ActorCritic` (A2C), and the orthogonally initialised
+:class:`OrthoMLP` (hidden gain √2, a configurable final gain: 0.01 for policy heads, 1 for
+value heads) with its one-output :class:`ValueMLP` and the continuous-action
+:class:`GaussianActor` — PPO/MAPPO's initialisation (Andrychowicz et al. 2021; Yu et al. 2022).
 """
 
 from __future__ import annotations
