@@ -7,7 +7,7 @@
 2. For each batch size (default 1, 64, 1024, 8192), in this order and each in a fresh process:
    VMAS ``discovery`` (5 agents, 7 targets, 2 agents per target) through
    ``benchmarks/anchor_vmas.py``, then the matched spacemarl rover through
-   ``spacemarl.bench.run_worker``. Both: 100-step rollouts of uniform random actions, one
+   ``spacemarl.bench.env.run_worker``. Both: 100-step rollouts of uniform random actions, one
    warm-up rollout, median of 3 timed rollouts, ``ru_maxrss`` of the process. The machine is
    shared and its load changes within minutes (VMAS's many small PyTorch ops suffer most), so
    each side is tried ``--rounds`` times (default 2), alternating, and the best try of each
@@ -45,14 +45,14 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(ROOT / "src"))
 
-from spacemarl.bench import (  # noqa: E402
+from spacemarl.bench.common import (  # noqa: E402
     format_machine,
     format_rate,
     machine_header,
-    run_worker,
     save_result,
     to_jsonable,
 )
+from spacemarl.bench.env import run_worker  # noqa: E402
 
 ANCHOR_PY = HERE / ".anchors" / "venv" / "bin" / "python"
 ANCHOR_SCRIPT = HERE / "anchor_vmas.py"
@@ -144,7 +144,7 @@ def run_vmas(batch: int, steps: int, repeats: int, timeout: float | None) -> dic
 def run_ours(
     overrides: dict[str, Any], batch: int, steps: int, repeats: int, timeout: float | None
 ) -> dict[str, Any]:
-    """The spacemarl rover at ``batch`` in a fresh process (``spacemarl.bench`` worker)."""
+    """The spacemarl rover at ``batch`` in a fresh process (``spacemarl.bench.env`` worker)."""
     spec = {
         "env_id": ENV_ID,
         "preset": PRESET,

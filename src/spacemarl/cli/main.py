@@ -271,15 +271,9 @@ def _cmd_study(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    import spacemarl.bench as bench
+    from spacemarl.bench.cli import run_bench
 
-    batches = tuple(int(b) for b in args.batches.split(","))
-    result = bench.bench_env(
-        args.env, preset=args.preset, batches=batches, steps=args.steps, repeats=args.repeats
-    )
-    print(bench.format_table(result))
-    print(f"saved: {bench.save_result(result, args.results)}")
-    return 0
+    return run_bench(args)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -392,25 +386,13 @@ def build_parser() -> argparse.ArgumentParser:
     p_study.add_argument("--no-progress", action="store_true", help="no progress bar")
     p_study.set_defaults(func=_cmd_study)
 
-    p_bench = sub.add_parser("bench", help="benchmarks")
-    bench_sub = p_bench.add_subparsers(dest="bench_command", required=True)
-    p_benv = bench_sub.add_parser("env", help="environment throughput and peak memory")
-    p_benv.add_argument("env", help="environment id, e.g. rover-v0")
-    p_benv.add_argument(
-        "--preset", default=None, help="preset (default: the environment's default)"
-    )
-    p_benv.add_argument("--batches", default="1,64,1024,8192", help="comma-separated batch sizes")
-    p_benv.add_argument("--steps", type=int, default=100, help="rollout length (default: 100)")
-    p_benv.add_argument("--repeats", type=int, default=3, help="timed repeats (default: 3)")
-    p_benv.add_argument("--results", default="benchmarks/results", help="JSON output folder")
-    p_benv.set_defaults(func=_cmd_bench)
-    from spacemarl import bench_ccea
+    from spacemarl.bench.cli import add_bench_commands
 
-    p_bccea = bench_sub.add_parser(
-        "ccea", help="rover episodes/s vs the lab code; CCEA generations/s and time split"
+    p_bench = sub.add_parser(
+        "bench", help="benchmarks: environment throughput, CCEA vs the lab code, learners"
     )
-    bench_ccea.add_arguments(p_bccea)
-    p_bccea.set_defaults(func=bench_ccea.run_from_args)
+    add_bench_commands(p_bench)
+    p_bench.set_defaults(func=_cmd_bench)
     return parser
 
 

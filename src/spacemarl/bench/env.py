@@ -1,132 +1,58 @@
-"""Environment throughput benchmarks: env-steps/s, agent-steps/s and peak memory.
+"""Environment throughput: env-steps/s, agent-steps/s and peak memory (``spacemarl bench env``).
 
-Protocol (see ``/work/shared/BENCHMARKS.md`` and ``benchmarks/README.md``): for each batch size,
+Protocol (see ``/work/shared/BENCHMARKS.md`` and ``docs/benchmarks.md``): for each batch size,
 ``batch`` environments are reset (``vmap``), then one jitted ``lax.scan`` rolls them forward
 ``steps`` steps. Inside the scan, every step samples uniform random team actions per
-environment with :func:`spacemarl.core.sample_actions` and calls the public ``env.step`` (with
-auto-reset), vmapped over the batch; ``params`` is a traced argument, shared by the batch. One
-warm-up call compiles and runs the rollout; then ``repeats`` rollouts are timed, each from the
-same reset state with a fresh key and ending in ``block_until_ready``. The reset is not timed.
-``env_steps_per_s`` is the median over repeats of ``batch * steps / seconds``; one env-step
-advances every agent of one environment once, so ``agent_steps_per_s = env_steps_per_s *
-n_agents``.
+environment with :func:`spacemarl.core.check.sample_actions` and calls the public ``env.step``
+(with auto-reset), vmapped over the batch; ``params`` is a traced argument, shared by the batch.
+One warm-up call compiles and runs the rollout; then ``repeats`` rollouts are timed, each from
+the same reset state with a fresh key and ending in ``block_until_ready``. The reset is not
+timed. ``env_steps_per_s`` is the median over repeats of ``batch * steps / seconds``; one
+env-step advances every agent of one environment once, so ``agent_steps_per_s =
+env_steps_per_s * n_agents``.
 
 Peak memory is ``ru_maxrss`` (MB) of a process. The resident-set maximum never goes down, so by
-default each batch size runs in a fresh worker process (``python -m spacemarl.bench --worker
-JSON``) that prints one JSON line; ``fresh_process=False`` measures in this process (fast, for
-tests) and then reports the process's peak so far.
+default each batch size runs in a fresh worker process (``python -m spacemarl.bench.env
+--worker JSON``) that prints one JSON line; ``fresh_process=False`` measures in this process
+(fast, for tests) and then reports the process's peak so far.
 
 Command line::
 
-    python -m spacemarl.bench env rover-v0 --batches 1,64 --steps 100 \\
+    spacemarl bench env rover-v0 --batches 1,64 --steps 100 \\
         --set n_rovers=10 --set reward='"global"'
 """
 
 from __future__ import annotations
 
 import argparse
-import datetime as _dt
 import json
-import math
-import os
-import platform
-import resource
 import statistics
 import subprocess
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from spacemarl.bench.common import (
+    DEFAULT_RESULTS,
+    format_machine,
+    format_rate,
+    from_jsonable,
+    machine_header,
+    parse_positive_ints,
+    parse_setting,
+    peak_rss_mb,
+    positive_int,
+    save_result,
+    to_jsonable,
+)
+
 DEFAULT_BATCHES: tuple[int, ...] = (1, 64, 1024, 8192)
 RESULT_KIND = "spacemarl.bench_env"
+WORKER_MODULE = "spacemarl.bench.env"
 _WORKER_FLAG = "--worker"
-
-
-# -- machine ---------------------------------------------------------------------------------
-def _cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8") as f:
-            for line in f:
-                if line.lower().startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine() or "unknown"
-
-
-def machine_header() -> dict[str, Any]:
-    """Describe the machine and software that a benchmark ran on.
-
-    Returns:
-        A JSON-serialisable dict: ``cpu_model`` (from ``/proc/cpuinfo``), ``cpu_cores``
-        (``os.cpu_count()``), ``cpu_cores_usable`` (this process's CPU affinity),
-        ``load_average`` (1, 5, 15 min; the machines are shared), ``memory_total_mb``,
-        ``jax_version``, ``jaxlib_version``, ``backend``, ``devices``, ``python_version``,
-        ``platform`` and ``timestamp`` (UTC, ISO 8601).
-    """
-    import jax
-    import jaxlib
-
-    try:
-        usable = len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):
-        usable = os.cpu_count() or 1
-    try:
-        load = [round(x, 2) for x in os.getloadavg()]
-    except OSError:
-        load = []
-    try:
-        memory_mb = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**20
-    except (ValueError, OSError, AttributeError):
-        memory_mb = float("nan")
-    return {
-        "cpu_model": _cpu_model(),
-        "cpu_cores": os.cpu_count() or 1,
-        "cpu_cores_usable": usable,
-        "load_average": load,
-        "memory_total_mb": round(memory_mb),
-        "jax_version": jax.__version__,
-        "jaxlib_version": getattr(jaxlib, "__version__", "unknown"),
-        "backend": jax.default_backend(),
-        "devices": [str(d) for d in jax.devices()],
-        "python_version": platform.python_version(),
-        "platform": platform.platform(),
-        "timestamp": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
-    }
-
-
-def peak_rss_mb() -> float:
-    """Peak resident set size of this process so far (``ru_maxrss``), in MB (2**20 bytes)."""
-    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    return rss / 2**20 if sys.platform == "darwin" else rss / 1024
-
-
-# -- JSON helpers ----------------------------------------------------------------------------
-def to_jsonable(value: Any) -> Any:
-    """``value`` with NumPy/JAX arrays and scalars turned into lists and Python numbers."""
-    if isinstance(value, Mapping):
-        return {str(k): to_jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [to_jsonable(v) for v in value]
-    if isinstance(value, np.generic):
-        return value.item()
-    if hasattr(value, "__array__") and not isinstance(value, str | bytes):
-        return to_jsonable(np.asarray(value).tolist())
-    if isinstance(value, float) and not math.isfinite(value):
-        return str(value)  # JSON has no inf/nan; make() parses "inf" back for float fields
-    return value
-
-
-def _from_jsonable(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {k: _from_jsonable(v) for k, v in value.items()}
-    if isinstance(value, str) and value in ("inf", "-inf", "nan"):
-        return float(value)
-    return value
 
 
 # -- measurement -----------------------------------------------------------------------------
@@ -229,14 +155,15 @@ def measure_batch(
 def run_worker(spec: Mapping[str, Any], timeout: float | None = None) -> dict[str, Any]:
     """Run :func:`measure_batch` with ``spec`` (its keyword arguments) in a fresh process.
 
-    The worker is ``sys.executable -m spacemarl.bench --worker JSON`` and prints one JSON line.
+    The worker is ``sys.executable -m spacemarl.bench.env --worker JSON`` and prints one JSON
+    line.
 
     Returns:
         The worker's dict; on failure (a crash, running out of memory, ``timeout`` seconds)
         ``{"batch": …, "error": "…"}``.
     """
     payload = json.dumps(to_jsonable(dict(spec)))
-    cmd = [sys.executable, "-m", "spacemarl.bench", _WORKER_FLAG, payload]
+    cmd = [sys.executable, "-m", WORKER_MODULE, _WORKER_FLAG, payload]
     try:
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, check=False)
     except subprocess.TimeoutExpired:
@@ -334,24 +261,6 @@ def _short(value: Any) -> str:
     return json.dumps(value) if not isinstance(value, str) else value
 
 
-def format_rate(x: float | None) -> str:
-    """A throughput in three significant figures (``1.23e+05``); ``-`` for ``None``."""
-    if x is None or not math.isfinite(x):
-        return "-"
-    return f"{x:.3g}" if x < 1e4 else f"{x:.2e}"
-
-
-def format_machine(machine: Mapping[str, Any]) -> str:
-    """One line describing :func:`machine_header`'s dict."""
-    load = machine.get("load_average") or []
-    load_s = f", load {'/'.join(str(x) for x in load)}" if load else ""
-    return (
-        f"{machine.get('cpu_model')} ({machine.get('cpu_cores')} cores{load_s}), "
-        f"JAX {machine.get('jax_version')} ({machine.get('backend')}), "
-        f"Python {machine.get('python_version')}, {machine.get('platform')}"
-    )
-
-
 def format_table(result: Mapping[str, Any]) -> str:
     """A markdown table of :func:`bench_env`'s result, under a header naming the setting.
 
@@ -380,114 +289,53 @@ def format_table(result: Mapping[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def save_result(
-    result: Mapping[str, Any],
-    directory: str | os.PathLike[str] = "benchmarks/results",
-    name: str | None = None,
-) -> Path:
-    """Write ``result`` as indented JSON to ``directory`` under a timestamped name.
-
-    Args:
-        result: a benchmark result (any JSON-serialisable mapping).
-        directory: output folder (created if missing).
-        name: file stem before the timestamp (default: ``bench_<env_id>``).
-
-    Returns:
-        The path written, ``<directory>/<name>_<YYYYmmdd-HHMMSS>.json`` (a counter is added
-        if that exists already).
-    """
-    folder = Path(directory)
-    folder.mkdir(parents=True, exist_ok=True)
-    stem = name or f"bench_{result.get('env_id', 'env')}"
-    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
-    path = folder / f"{stem}_{stamp}.json"
-    counter = 1
-    while path.exists():
-        path = folder / f"{stem}_{stamp}_{counter}.json"
-        counter += 1
-    path.write_text(json.dumps(to_jsonable(result), indent=2) + "\n", encoding="utf-8")
-    return path
-
-
 # -- command line ----------------------------------------------------------------------------
-def _parse_setting(text: str) -> tuple[str, Any]:
-    if "=" not in text:
-        raise argparse.ArgumentTypeError(f"--set expects NAME=VALUE, got {text!r}")
-    name, raw = text.split("=", 1)
-    try:
-        value = json.loads(raw)
-    except json.JSONDecodeError:
-        value = raw  # a bare string such as reward=global
-    return name.strip(), _from_jsonable(value)
-
-
-def _parse_batches(text: str) -> tuple[int, ...]:
-    try:
-        batches = tuple(int(b) for b in text.split(",") if b.strip())
-    except ValueError as err:
-        raise argparse.ArgumentTypeError(
-            f"--batches expects integers like 1,64,1024: {text!r}"
-        ) from err
-    if not batches or min(batches) < 1:
-        raise argparse.ArgumentTypeError(f"--batches expects positive integers: {text!r}")
-    return batches
-
-
-def build_parser() -> argparse.ArgumentParser:
-    """The parser of ``python -m spacemarl.bench``."""
-    parser = argparse.ArgumentParser(
-        prog="python -m spacemarl.bench", description=__doc__.splitlines()[0]
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``spacemarl bench env``."""
+    parser.add_argument("env", help="environment id, e.g. rover-v0")
+    parser.add_argument(
+        "--preset", default=None, help="preset (default: the environment's default)"
     )
-    sub = parser.add_subparsers(dest="command", required=True)
-    p_env = sub.add_parser("env", help="environment throughput and peak memory")
-    p_env.add_argument("env", help="environment id, e.g. rover-v0")
-    p_env.add_argument("--preset", default=None, help="preset (default: the environment's default)")
-    p_env.add_argument(
+    parser.add_argument(
         "--batches",
-        type=_parse_batches,
+        type=parse_positive_ints,
         default=DEFAULT_BATCHES,
         help="comma-separated batch sizes (default: 1,64,1024,8192)",
     )
-    p_env.add_argument("--steps", type=int, default=100, help="rollout length (default: 100)")
-    p_env.add_argument("--repeats", type=int, default=3, help="timed repeats (default: 3)")
-    p_env.add_argument("--seed", type=int, default=0, help="PRNG seed (default: 0)")
-    p_env.add_argument(
+    parser.add_argument(
+        "--steps", type=positive_int, default=100, help="rollout length (default: 100)"
+    )
+    parser.add_argument(
+        "--repeats", type=positive_int, default=3, help="timed repeats (default: 3)"
+    )
+    parser.add_argument("--seed", type=int, default=0, help="PRNG seed (default: 0)")
+    parser.add_argument(
         "--set",
         dest="settings",
         action="append",
-        type=_parse_setting,
+        type=parse_setting,
         default=[],
         metavar="NAME=VALUE",
         help="override for make() (VALUE parsed as JSON, else a string); repeatable",
     )
-    p_env.add_argument(
+    parser.add_argument(
         "--overrides", default=None, metavar="JSON", help="overrides for make() as one JSON object"
     )
-    p_env.add_argument(
+    parser.add_argument(
         "--in-process",
         action="store_true",
         help="measure in this process (peak memory is then not per batch size)",
     )
-    p_env.add_argument("--timeout", type=float, default=None, help="seconds per worker process")
-    p_env.add_argument("--results", default="benchmarks/results", help="JSON output folder")
-    p_env.add_argument("--no-save", action="store_true", help="do not write the JSON result")
-    return parser
+    parser.add_argument("--timeout", type=float, default=None, help="seconds per worker process")
+    parser.add_argument("--results", default=DEFAULT_RESULTS, help="JSON output folder")
+    parser.add_argument("--no-save", action="store_true", help="do not write the JSON result")
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m spacemarl.bench env ENV …`` (and the internal ``--worker JSON`` mode)."""
-    args_list = list(sys.argv[1:] if argv is None else argv)
-    if args_list[:1] == [_WORKER_FLAG]:
-        if len(args_list) != 2:
-            raise SystemExit(f"usage: python -m spacemarl.bench {_WORKER_FLAG} JSON")
-        spec = json.loads(args_list[1])
-        spec["overrides"] = _from_jsonable(spec.get("overrides") or {})
-        print(json.dumps(measure_batch(**spec)), flush=True)
-        return 0
-    args = build_parser().parse_args(args_list)
+def run_from_args(args: argparse.Namespace) -> int:
+    """Run :func:`bench_env` with parsed options, print the table, save the JSON."""
     overrides: dict[str, Any] = {}
     if args.overrides:
-        overrides.update(_from_jsonable(json.loads(args.overrides)))
+        overrides.update(from_jsonable(json.loads(args.overrides)))
     overrides.update(dict(args.settings))
     result = bench_env(
         args.env,
@@ -506,5 +354,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     return 0
 
 
+def worker_main(argv: Sequence[str] | None = None) -> int:
+    """The fresh-process worker: ``python -m spacemarl.bench.env --worker JSON`` prints one
+    JSON line, :func:`measure_batch` of the keyword arguments in ``JSON``."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    if len(args) != 2 or args[0] != _WORKER_FLAG:
+        raise SystemExit(f"usage: python -m {WORKER_MODULE} {_WORKER_FLAG} JSON")
+    spec = json.loads(args[1])
+    spec["overrides"] = from_jsonable(spec.get("overrides") or {})
+    print(json.dumps(to_jsonable(measure_batch(**spec))), flush=True)
+    return 0
+
+
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(worker_main())

@@ -1,13 +1,15 @@
-"""spacemarl.bench: the result's shape and consistency (no timing thresholds)."""
+"""spacemarl.bench.env: the result's shape and consistency (no timing thresholds)."""
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 
 import pytest
 
-from spacemarl import bench
+from spacemarl.bench import common
+from spacemarl.bench import env as bench
 
 ROW_KEYS = {
     "batch",
@@ -74,10 +76,10 @@ def test_format_table_and_save(in_process_result: dict, tmp_path) -> None:
     assert any(line.startswith("| 1 |") for line in lines)
     assert any(line.startswith("| 4 |") for line in lines)
     assert "rover-v0" in table and in_process_result["machine"]["cpu_model"] in table
-    path = bench.save_result(in_process_result, tmp_path)
+    path = common.save_result(in_process_result, tmp_path)
     assert path.parent == tmp_path and path.suffix == ".json"
     assert json.loads(path.read_text())["results"][0]["batch"] == 1
-    assert bench.save_result(in_process_result, tmp_path) != path  # a second save, a new name
+    assert common.save_result(in_process_result, tmp_path) != path  # a second save, a new name
 
 
 def test_fresh_process_worker() -> None:
@@ -105,11 +107,19 @@ def test_worker_failure_is_reported() -> None:
 
 
 def test_cli_parsing() -> None:
-    assert bench._parse_batches("1,64") == (1, 64)
-    assert bench._parse_setting("n_rovers=5") == ("n_rovers", 5)
-    assert bench._parse_setting("reward=global") == ("reward", "global")
-    assert bench._parse_setting("observation_radius=inf") == ("observation_radius", math.inf)
-    assert bench.to_jsonable({"r": math.inf, "a": [1.0, math.inf]}) == {
+    assert common.parse_positive_ints("1,64") == (1, 64)
+    with pytest.raises(argparse.ArgumentTypeError, match="positive"):
+        common.parse_positive_ints("1,0")
+    assert common.parse_setting("n_rovers=5") == ("n_rovers", 5)
+    assert common.parse_setting("reward=global") == ("reward", "global")
+    assert common.parse_setting("observation_radius=inf") == ("observation_radius", math.inf)
+    with pytest.raises(argparse.ArgumentTypeError, match="NAME=VALUE"):
+        common.parse_setting("n_rovers")
+    assert common.to_jsonable({"r": math.inf, "a": [1.0, math.inf]}) == {
         "r": "inf",
         "a": [1.0, "inf"],
+    }
+    assert common.from_jsonable({"r": "inf", "a": [1.0, "-inf"]}) == {
+        "r": math.inf,
+        "a": [1.0, -math.inf],
     }

@@ -1,0 +1,375 @@
+"""Training throughput of every registered learner, through the learner protocol.
+
+``spacemarl bench learners`` knows no learner by name: it asks the registry
+(:func:`~spacemarl.algos.api.registered_algorithms`) for every learner, builds each with
+``make_algorithm(name, env, config)`` and times what every caller of the protocol runs — the
+jitted ``algo.run(state, updates)``, vmapped over seeds.
+
+Protocol, per learner:
+
+1. The environment: the first of ``settings`` (default :data:`DEFAULT_SETTINGS`: ``rover-v0``
+   ``paper-fig4``, then ``eos-v0`` ``direct-3-heterogeneous``, then ``corridor-v0`` ``team``)
+   that the learner accepts — its :class:`~spacemarl.algos.api.Requirements` refuse the others
+   (discrete-action learners fall through to EOS; evolution, which reads
+   ``info.objective``, runs on the rover) — or the one named on the command line.
+2. The config: the learner's documented defaults, with the fields given as overrides.
+3. ``seeds`` states from ``vmap(algo.init)``; then ``jit(vmap(lambda s: algo.run(s, updates)))``
+   is compiled ahead of time (``compile_s``), called once (``first_call_s``), and called
+   ``repeats`` more times, each from the state the previous call left (training goes on),
+   each ending in ``block_until_ready``. Rates use the median of the timed calls.
+4. The work of one call, counted rather than assumed: the same call, traced (not run) with the
+   learner built on :class:`~spacemarl.bench.steps.StepCounter`, and every team env-step in
+   it counted (rollout steps, replay-filling steps, every episode of a population and the
+   champion's evaluation episodes alike; an episode runner scans the whole time limit, so its
+   steps are ``max_steps`` per episode).
+
+Reported: ``env_steps_per_s`` (team env-steps, all seeds together, per second of a call),
+``agent_steps_per_s`` (× team size), ``updates_per_s`` (updates of all seeds per second; an
+update is a rollout and its gradient steps, or a generation), ``compile_s`` and
+``first_call_s`` apart. With JAX's persistent compilation cache on, ``compile_s`` may be a
+cache read (the machine header names the cache folder).
+
+Command line::
+
+    spacemarl bench learners                          # every registered learner, quick size
+    spacemarl bench learners --algos a2c --config a2c.num_envs=64 --seeds 4
+    spacemarl bench learners --algos a2c,dqn --env eos-v0 --preset single
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import jax
+
+from spacemarl.bench.common import (
+    DEFAULT_RESULTS,
+    format_machine,
+    format_rate,
+    machine_header,
+    parse_setting,
+    positive_int,
+    save_result,
+    time_jitted,
+    to_jsonable,
+)
+from spacemarl.bench.steps import count_steps
+
+RESULT_KIND = "spacemarl.bench_learners"
+
+
+@dataclass(frozen=True)
+class BenchSetting:
+    """An environment a learner may be benchmarked on.
+
+    Attributes:
+        env_id: registered environment id.
+        preset: its preset (``None``: the environment's default).
+        overrides: constructor settings / parameter fields for ``make``.
+    """
+
+    env_id: str
+    preset: str | None = None
+    overrides: Mapping[str, Any] = field(default_factory=dict)
+
+
+# tried in this order; each learner takes the first whose requirements it meets
+DEFAULT_SETTINGS: tuple[BenchSetting, ...] = (
+    BenchSetting("rover-v0", "paper-fig4"),
+    BenchSetting("eos-v0", "direct-3-heterogeneous"),
+    BenchSetting("corridor-v0", "team"),
+)
+
+
+def throughput(
+    env_steps_per_call: int, updates_per_call: int, seeds: int, seconds: float, n_agents: int
+) -> dict[str, float]:
+    """Rates of one timed call.
+
+    Args:
+        env_steps_per_call: team env-steps of all seeds in one call.
+        updates_per_call: updates per seed in one call.
+        seeds: seeds vmapped.
+        seconds: wall-clock seconds of the call.
+        n_agents: team size.
+
+    Returns:
+        ``env_steps_per_s = env_steps_per_call / seconds``, ``agent_steps_per_s`` (× team
+        size) and ``updates_per_s = seeds · updates_per_call / seconds``.
+    """
+    if not (math.isfinite(seconds) and seconds > 0):
+        raise ValueError(f"throughput: seconds = {seconds!r} must be a positive number")
+    rate = env_steps_per_call / seconds
+    return {
+        "env_steps_per_s": rate,
+        "agent_steps_per_s": rate * n_agents,
+        "updates_per_s": seeds * updates_per_call / seconds,
+    }
+
+
+def choose_setting(
+    name: str,
+    config: Mapping[str, Any] | None,
+    settings: Sequence[BenchSetting] = DEFAULT_SETTINGS,
+) -> tuple[BenchSetting, Any, Any, Any]:
+    """The first of ``settings`` that learner ``name`` accepts, with the learner built on it.
+
+    Returns:
+        ``(setting, algo, env, params)``.
+
+    Raises:
+        ValueError: no setting fits; the message gives every setting's refusal.
+    """
+    import spacemarl.algos  # registers the learners
+    import spacemarl.envs  # noqa: F401  (registers the environments)
+    from spacemarl.algos.api import make_algorithm
+    from spacemarl.core.registry import make
+
+    refusals = []
+    for setting in settings:
+        env, params = make(setting.env_id, setting.preset, **dict(setting.overrides))
+        try:
+            algo = make_algorithm(name, env, dict(config or {}))
+        except ValueError as err:
+            refusals.append(f"{setting.env_id} ({setting.preset or 'default'}): {err}")
+            continue
+        return setting, algo, env, params
+    raise ValueError(f"bench learners: no setting fits {name!r}: " + "; ".join(refusals))
+
+
+def bench_learner(
+    name: str,
+    config: Mapping[str, Any] | None = None,
+    settings: Sequence[BenchSetting] = DEFAULT_SETTINGS,
+    seeds: int = 1,
+    updates: int = 20,
+    repeats: int = 3,
+    seed: int = 0,
+) -> dict[str, Any]:
+    """Training throughput of one registered learner (protocol in the module docstring).
+
+    Args:
+        name: a registered learner.
+        config: config fields that differ from the learner's defaults.
+        settings: environments to try, in order (the first the learner accepts is used).
+        seeds: runs vmapped together.
+        updates: updates per call of ``algo.run`` (static: one compile).
+        repeats: timed calls after the first.
+        seed: base PRNG seed of the runs.
+
+    Returns:
+        A JSON-ready dict: ``algo``, ``summary``, ``env_id``, ``preset``, ``overrides``,
+        ``n_agents``, ``config`` (every field), ``config_overrides``, ``seeds``,
+        ``updates_per_call``, ``env_steps_per_call`` (all seeds), ``env_steps_per_update``
+        (one seed), ``compile_s``, ``first_call_s``, ``seconds`` (each timed call),
+        ``median_s`` and the rates of :func:`throughput` at the median.
+    """
+    from spacemarl.algos.api import algorithm_spec, config_to_dict, make_algorithm
+
+    for label, value in (("seeds", seeds), ("updates", updates), ("repeats", repeats)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ValueError(f"bench learners: {label} = {value!r} must be an integer ≥ 1")
+    setting, algo, env, params = choose_setting(name, config, settings)
+    keys = jax.random.split(jax.random.PRNGKey(seed), seeds)
+    init = jax.jit(jax.vmap(algo.init, in_axes=(0, None)))
+    states = jax.block_until_ready(init(keys, params))
+    timing = time_jitted(
+        jax.vmap(lambda s: algo.run(s, updates)), lambda _: states, repeats, chain=True
+    )
+
+    def counted_call(counter: Any) -> Any:
+        learner = make_algorithm(name, counter, dict(config or {}))
+        return jax.vmap(lambda s: learner.run(s, updates))
+
+    env_steps = count_steps(env, counted_call, states)
+    if env_steps <= 0:
+        raise ValueError(f"bench learners: {name} took no environment step in {updates} updates")
+    median = timing.median_s
+    return {
+        "algo": name,
+        "summary": algorithm_spec(name).summary,
+        "env_id": setting.env_id,
+        "preset": setting.preset,
+        "overrides": to_jsonable(dict(setting.overrides)),
+        "n_agents": env.num_agents,
+        "config": config_to_dict(algo.config),
+        "config_overrides": to_jsonable(dict(config or {})),
+        "seeds": seeds,
+        "updates_per_call": updates,
+        "env_steps_per_call": env_steps,
+        "env_steps_per_update": env_steps / (seeds * updates),
+        "compile_s": timing.compile_s,
+        "first_call_s": timing.first_call_s,
+        "seconds": list(timing.seconds),
+        "median_s": median,
+        **throughput(env_steps, updates, seeds, median, env.num_agents),
+    }
+
+
+def bench_learners(
+    names: Sequence[str] | None = None,
+    configs: Mapping[str, Mapping[str, Any]] | None = None,
+    settings: Sequence[BenchSetting] = DEFAULT_SETTINGS,
+    seeds: int = 1,
+    updates: int = 20,
+    repeats: int = 3,
+    seed: int = 0,
+) -> dict[str, Any]:
+    """:func:`bench_learner` for each of ``names`` (default: every registered learner).
+
+    A learner that fails (no setting fits, an error while running) gives a row
+    ``{"algo": name, "error": "…"}`` and the others still run.
+
+    Args:
+        names: learners to benchmark (``None``: :func:`registered_algorithms`).
+        configs: per-learner config overrides, ``{name: {field: value}}``.
+        settings, seeds, updates, repeats, seed: as for :func:`bench_learner`.
+
+    Returns:
+        ``kind``, ``protocol``, ``settings`` (the environments tried), ``seeds``,
+        ``updates_per_call``, ``repeats``, ``machine`` (:func:`machine_header`, taken before
+        the runs) and ``results``: one row per learner.
+    """
+    import spacemarl.algos  # noqa: F401  (registers the learners)
+    from spacemarl.algos.api import algorithm_spec, registered_algorithms
+
+    chosen = list(registered_algorithms() if names is None else names)
+    configs = dict(configs or {})
+    for name in [*chosen, *configs]:
+        algorithm_spec(name)  # unknown names fail before anything runs
+    unused = sorted(set(configs) - set(chosen))
+    if unused:
+        raise ValueError(f"bench learners: config given for {unused}, which are not benchmarked")
+    machine = machine_header()
+    results: list[dict[str, Any]] = []
+    for name in chosen:
+        try:
+            results.append(
+                bench_learner(name, configs.get(name), settings, seeds, updates, repeats, seed)
+            )
+        except Exception as err:  # one learner's failure is reported, not fatal
+            results.append({"algo": name, "error": f"{type(err).__name__}: {err}"})
+    return {
+        "kind": RESULT_KIND,
+        "protocol": (
+            "jit(vmap over seeds of algo.run(state, updates)) compiled ahead of time; one first "
+            "call, then median of the timed calls, each continuing from the last state; "
+            "env-steps counted in the traced call (StepCounter)"
+        ),
+        "settings": [to_jsonable(vars(s) | {"overrides": dict(s.overrides)}) for s in settings],
+        "seeds": seeds,
+        "updates_per_call": updates,
+        "repeats": repeats,
+        "machine": machine,
+        "results": results,
+    }
+
+
+def format_table(result: Mapping[str, Any]) -> str:
+    """A markdown table of :func:`bench_learners`'s result under the machine line."""
+    lines = [
+        f"spacemarl bench learners: {result['seeds']} seed(s) vmapped, "
+        f"{result['updates_per_call']} updates per call, median of {result['repeats']} calls",
+        f"machine: {format_machine(result.get('machine', {}))}",
+        "",
+        "| learner | env (preset) | agents | env-steps / update | team env-steps/s "
+        "| agent-steps/s | updates/s | compile s | first call s |",
+        "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+    ]
+    for row in result["results"]:
+        if "error" in row:
+            lines.append(f"| {row['algo']} | failed: {row['error'][:100]} | | | | | | | |")
+            continue
+        lines.append(
+            f"| {row['algo']} | {row['env_id']} ({row['preset'] or 'default'}) | "
+            f"{row['n_agents']} | {row['env_steps_per_update']:g} | "
+            f"{format_rate(row['env_steps_per_s'])} | {format_rate(row['agent_steps_per_s'])} | "
+            f"{format_rate(row['updates_per_s'])} | {row['compile_s']:.1f} | "
+            f"{row['first_call_s']:.2f} |"
+        )
+    return "\n".join(lines)
+
+
+def parse_config_setting(text: str) -> tuple[str, str, Any]:
+    """``"ALGO.FIELD=VALUE"`` → ``(ALGO, FIELD, VALUE)`` (VALUE read as JSON, else a string)."""
+    name, value = parse_setting(text)
+    algo, dot, field_name = name.partition(".")
+    if not dot or not algo or not field_name:
+        raise argparse.ArgumentTypeError(
+            f"--config expects ALGO.FIELD=VALUE, e.g. a2c.num_envs=64; got {text!r}"
+        )
+    return algo, field_name, value
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``spacemarl bench learners``."""
+    parser.add_argument(
+        "--algos",
+        default=None,
+        help="comma-separated learners (default: every registered learner)",
+    )
+    parser.add_argument(
+        "--env",
+        default=None,
+        help="benchmark every learner on this environment id (default: the first of "
+        + ", ".join(f"{s.env_id} {s.preset}" for s in DEFAULT_SETTINGS)
+        + " that the learner accepts)",
+    )
+    parser.add_argument("--preset", default=None, help="preset of --env (default: its default)")
+    parser.add_argument(
+        "--set",
+        dest="settings",
+        action="append",
+        type=parse_setting,
+        default=[],
+        metavar="NAME=VALUE",
+        help="environment override of --env (VALUE parsed as JSON); repeatable",
+    )
+    parser.add_argument(
+        "--config",
+        dest="configs",
+        action="append",
+        type=parse_config_setting,
+        default=[],
+        metavar="ALGO.FIELD=VALUE",
+        help="a learner's config field (VALUE parsed as JSON); repeatable",
+    )
+    parser.add_argument("--seeds", type=positive_int, default=1, help="seeds vmapped (default 1)")
+    parser.add_argument(
+        "--updates", type=positive_int, default=20, help="updates per timed call (default 20)"
+    )
+    parser.add_argument(
+        "--repeats", type=positive_int, default=3, help="timed calls, median (default 3)"
+    )
+    parser.add_argument("--seed", type=int, default=0, help="base PRNG seed (default 0)")
+    parser.add_argument("--results", default=DEFAULT_RESULTS, help="JSON output folder")
+    parser.add_argument("--no-save", action="store_true", help="do not write the JSON result")
+
+
+def run_from_args(args: argparse.Namespace) -> int:
+    """Run :func:`bench_learners` with parsed options; print the table, save the JSON.
+
+    Returns 1 if some learner failed (its row says why), else 0.
+    """
+    if args.env is None and (args.preset is not None or args.settings):
+        raise ValueError("bench learners: --preset and --set need --env")
+    settings = (
+        DEFAULT_SETTINGS
+        if args.env is None
+        else (BenchSetting(args.env, args.preset, dict(args.settings)),)
+    )
+    configs: dict[str, dict[str, Any]] = {}
+    for algo, field_name, value in args.configs:
+        configs.setdefault(algo, {})[field_name] = value
+    names = None if args.algos is None else [n.strip() for n in args.algos.split(",") if n.strip()]
+    result = bench_learners(
+        names, configs, settings, args.seeds, args.updates, args.repeats, args.seed
+    )
+    print(format_table(result))
+    if not args.no_save:
+        print(f"saved: {save_result(result, args.results, name='bench_learners')}")
+    return 1 if any("error" in row for row in result["results"]) else 0
