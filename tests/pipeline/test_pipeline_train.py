@@ -94,9 +94,9 @@ def test_checkpoint_every_and_files(tmp_path: Path) -> None:
 def test_folders_of_another_run_are_refused(tmp_path: Path) -> None:
     spec = corridor_a2c()
     train(spec, tmp_path, progress=False, max_chunks=1)
-    with pytest.raises(ValueError, match="belongs to another run spec"):
+    with pytest.raises(ValueError, match="belongs to another training spec"):
         train(dataclasses.replace(spec, seed=1), tmp_path, progress=False, resume=True)
-    with pytest.raises(ValueError, match="belongs to another run spec"):
+    with pytest.raises(ValueError, match="belongs to another training spec"):
         train(spec.replace(config={"learning_rate": 1e-2}), tmp_path, resume=True)
     with pytest.raises(FileExistsError, match="resume=True"):
         train(spec, tmp_path, progress=False)

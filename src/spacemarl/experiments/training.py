@@ -1,38 +1,43 @@
-"""Training runs shared by the command line and the reproductions: train, save, load, evaluate.
+"""The CCEA-only training API of before the pipeline, kept as a thin layer over it.
 
-A trained run is a folder with ``policies/<name>.msgpack`` (the champion teams of every seed,
-flax msgpack) beside ``policies/<name>.json`` (everything needed to rebuild the environment and
-the learner), so ``spacemarl eval`` and ``spacemarl render`` can load it back.
+Everything here delegates to :mod:`spacemarl.pipeline` (a ``TrainSpec`` is a ``RunSpec`` of
+``ccea``: ``generations`` updates, CCEA's own evaluation keys as the run's) and keeps the old
+names and return types until the last callers move: new code uses the pipeline directly.
+Policies are written and read in the pipeline's format, so ``spacemarl eval`` / ``render``
+load them like any other learner's.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import jax
-import jax.numpy as jnp
 import numpy as np
-from flax import serialization
 
-import spacemarl.envs  # noqa: F401  (registers the environments)
+from spacemarl.algos.api import config_to_dict
 from spacemarl.algos.ccea import CCEA, CCEAConfig, CCEAMetrics, CCEAState
-from spacemarl.algos.common.driver import run_chunked
-from spacemarl.algos.common.rollout import record_episode, team_act
+from spacemarl.algos.common.rollout import record_episode
 from spacemarl.core.env import MultiAgentEnv
 from spacemarl.core.params import check_int
-from spacemarl.core.registry import make
-from spacemarl.storage import load_pytree, save_pytree, write_text_atomic
+from spacemarl.pipeline import RunSpec, evaluate_policies
+from spacemarl.pipeline import find_policies as find_policies
+from spacemarl.pipeline import load_policies as load_run_policies
+from spacemarl.pipeline import save_policies as save_run_policies
+from spacemarl.pipeline import train as train_run
+from spacemarl.pipeline.evaluate import evaluation_keys
+from spacemarl.pipeline.policies import episode_states
+from spacemarl.pipeline.spec import build as build_run
+from spacemarl.pipeline.train import CHECKPOINT as CHECKPOINT
 
 Array = jax.Array
 
 
 @dataclass(frozen=True)
 class TrainSpec:
-    """One training cell: an environment setting, CCEA settings and the seeds to vmap."""
+    """One CCEA training cell: an environment setting, CCEA settings and the seeds to vmap."""
 
     env_id: str = "rover-v0"
     preset: str | None = None
@@ -62,6 +67,39 @@ class TrainSpec:
         data["config"] = CCEAConfig(**data["config"])
         return cls(**data)
 
+    def run_spec(self) -> RunSpec:
+        """The pipeline's :class:`RunSpec` of this cell: its final evaluation uses CCEA's own
+        evaluation keys (``config.eval_seed``, ``config.eval_episodes``), as before."""
+        return RunSpec(
+            env_id=self.env_id,
+            algo="ccea",
+            preset=self.preset,
+            overrides=self.overrides,
+            config=config_to_dict(self.config),
+            seeds=self.seeds,
+            updates=self.generations,
+            chunk=self.chunk,
+            seed=self.seed,
+            eval_episodes=self.config.eval_episodes,
+            eval_seed=self.config.eval_seed,
+        )
+
+    @classmethod
+    def from_run_spec(cls, spec: RunSpec) -> TrainSpec:
+        """The ``TrainSpec`` of a CCEA :class:`RunSpec` (``ValueError`` for another learner)."""
+        if spec.algo != "ccea":
+            raise ValueError(f"TrainSpec holds CCEA runs only, not {spec.algo!r}")
+        return cls(
+            env_id=spec.env_id,
+            preset=spec.preset,
+            overrides=dict(spec.overrides),
+            config=spec.learner_config(),
+            seeds=spec.seeds,
+            generations=spec.updates,
+            chunk=spec.chunk,
+            seed=spec.seed,
+        )
+
 
 @dataclass
 class TrainResult:
@@ -79,13 +117,16 @@ class TrainResult:
         return self.state.populations[:, :, 0]
 
 
+def _ccea(algo: Any) -> CCEA:
+    if not isinstance(algo, CCEA):
+        raise TypeError(f"expected the CCEA learner, got {type(algo).__name__}")
+    return algo
+
+
 def build(spec: TrainSpec) -> tuple[MultiAgentEnv[Any, Any], Any, CCEA]:
     """The environment, its parameters and the learner of ``spec``."""
-    env, params = make(spec.env_id, spec.preset, **spec.overrides)
-    return env, params, CCEA(env, spec.config)
-
-
-CHECKPOINT = "checkpoint.msgpack"
+    env, params, algo = build_run(spec.run_spec())
+    return env, params, _ccea(algo)
 
 
 def train(
@@ -98,108 +139,46 @@ def train(
     resume: bool = False,
     max_chunks: int | None = None,
 ) -> TrainResult:
-    """Train CCEA on ``spec``'s environment, all seeds vmapped in one jitted computation.
-
-    Args:
-        spec: the cell to train.
-        progress: draw a progress bar.
-        description: its label.
-        checkpoint_dir: where to keep ``checkpoint.msgpack`` — the whole training state
-            (populations, keys, counters, environment parameters) and the metrics so far, in
-            one atomically written file.
-        checkpoint_every: write the checkpoint every this many chunks (and after the last).
-        resume: continue from the checkpoint in ``checkpoint_dir`` if there is one; the result
-            is bit-identical to an uninterrupted run (same chunks, same keys).
-        max_chunks: run at most this many chunks in this call (the rest on a later resume).
-    """
-    check_int("train", "checkpoint_every", checkpoint_every, 1)
-    env, params, algo = build(spec)
-    keys = jax.random.split(jax.random.PRNGKey(spec.seed), spec.seeds)
-    state = jax.vmap(algo.init, in_axes=(0, None))(keys, params)
-    compiled: dict[int, Any] = {}
-
-    def run(s: CCEAState, n: int) -> tuple[CCEAState, CCEAMetrics]:
-        if n not in compiled:
-            compiled[n] = jax.jit(jax.vmap(lambda x: algo._run(x, n)))
-        return compiled[n](s)
-
-    ckpt = Path(checkpoint_dir) / CHECKPOINT if checkpoint_dir is not None else None
-    done = 0
-    history: list[Any] = []
-    if resume:
-        if ckpt is None:
-            raise ValueError("train: resume=True needs a checkpoint_dir")
-        if ckpt.exists():
-            state, history, done = _load_checkpoint(ckpt, spec, state, run)
-    chunks_seen = [0]
-
-    def on_chunk(finished: int, s: CCEAState, metrics: Any) -> None:
-        history.append(metrics)
-        chunks_seen[0] += 1
-        last = finished >= spec.generations
-        if ckpt is not None and (last or chunks_seen[0] % checkpoint_every == 0):
-            merged = _concat(history)
-            # the spec first: a checkpoint that exists always has its spec beside it
-            write_text_atomic(ckpt.with_suffix(".json"), json.dumps(spec.to_json(), indent=2))
-            save_pytree(ckpt, {"state": s, "metrics": merged, "done": np.int64(finished)})
-
-    label = description or f"{spec.env_id} {spec.overrides.get('reward', '')}".strip()
-    state, _ = run_chunked(
-        run,
-        state,
-        spec.generations,
-        spec.chunk,
-        description=label,
+    """:func:`spacemarl.pipeline.train` of ``spec.run_spec()`` (``checkpoint_dir`` is its run
+    folder); the metrics are CCEA's own diagnostics ``(seeds, generations, …)``."""
+    if resume and checkpoint_dir is None:
+        raise ValueError("train: resume=True needs a checkpoint_dir")
+    result = train_run(
+        spec.run_spec(),
+        checkpoint_dir,
         progress=progress,
-        on_chunk=on_chunk,
-        update_axis=1,
-        start=done,
+        resume=resume,
+        checkpoint_every=checkpoint_every,
         max_chunks=max_chunks,
+        description=description,
     )
-    return TrainResult(spec, env, params, algo, state, _concat(history))
-
-
-def _concat(history: list[Any]) -> Any:
-    return jax.tree_util.tree_map(lambda *xs: np.concatenate(xs, axis=1), *history)
-
-
-def _load_checkpoint(
-    path: Path, spec: TrainSpec, state: CCEAState, run: Any
-) -> tuple[CCEAState, list[Any], int]:
-    saved_spec = json.loads(path.with_suffix(".json").read_text())
-    if saved_spec != json.loads(json.dumps(spec.to_json())):
-        raise ValueError(f"{path}: the checkpoint belongs to another training spec: {saved_spec}")
-    raw = serialization.msgpack_restore(path.read_bytes())
-    done = int(raw["done"])
-    metrics_shape = jax.eval_shape(lambda s: run_shape(run, s, done), state)
-    template = {"state": state, "metrics": metrics_shape, "done": np.int64(0)}
-    restored = serialization.from_state_dict(template, raw)
-    return restored["state"], [jax.tree_util.tree_map(np.asarray, restored["metrics"])], done
-
-
-def run_shape(run: Any, state: CCEAState, n: int) -> Any:
-    """The metrics that ``run(state, n)`` returns (traced only, for shapes)."""
-    return run(state, n)[1]
+    return TrainResult(
+        spec, result.env, result.params, _ccea(result.algo), result.state, result.metrics.learner
+    )
 
 
 def evaluate_teams(algo: CCEA, params: Any, teams: Array) -> np.ndarray:
-    """Mean objective ``(seeds,)`` of ``teams (seeds, n_agents, num_params)`` on the fixed keys."""
-    keys = algo.evaluation_keys()
-    objective = jax.jit(jax.vmap(lambda t: algo.evaluate_team(t, params, keys)[1]))(teams)
-    return np.asarray(objective)
+    """Mean objective ``(seeds,)`` of ``teams (seeds, n_agents, num_params)`` on CCEA's fixed
+    evaluation keys (the pipeline's evaluation protocol)."""
+    evaluation = evaluate_policies(
+        algo,
+        params,
+        teams,
+        eval_seed=algo.config.eval_seed,
+        episodes=algo.config.eval_episodes,
+    )
+    return np.asarray(evaluation.means["info"]["objective"])
 
 
 def save_policies(directory: str | Path, name: str, result: TrainResult) -> Path:
-    """Write ``policies/<name>.msgpack`` and ``.json`` under ``directory``; return the JSON."""
-    base = Path(directory) / "policies"
-    save_pytree(base / f"{name}.msgpack", {"teams": result.champion_teams()})
-    meta = {"name": name, "algorithm": "ccea", "spec": result.spec.to_json()}
-    return write_text_atomic(base / f"{name}.json", json.dumps(meta, indent=2))
+    """Write ``policies/<name>.msgpack`` and ``.json`` under ``directory`` (the pipeline's
+    format); return the JSON's path."""
+    return save_run_policies(directory, name, result.spec.run_spec(), result.champion_teams())
 
 
 @dataclass
 class LoadedPolicies:
-    """Policies read back from a run folder."""
+    """CCEA policies read back from a run folder."""
 
     name: str
     spec: TrainSpec
@@ -210,34 +189,19 @@ class LoadedPolicies:
 
 
 def load_policies(json_path: str | Path) -> LoadedPolicies:
-    """Rebuild the environment and learner of a saved policy file and load its teams."""
-    path = Path(json_path)
-    meta = json.loads(path.read_text())
-    if meta.get("algorithm") != "ccea":
-        raise ValueError(f"{path}: algorithm {meta.get('algorithm')!r} is not supported here")
-    spec = TrainSpec.from_json(meta["spec"])
-    env, params, algo = build(spec)
-    template = {"teams": jnp.zeros((spec.seeds, env.num_agents, algo.network.num_params))}
-    teams = load_pytree(path.with_suffix(".msgpack"), template)["teams"]
-    return LoadedPolicies(meta["name"], spec, env, params, algo, jnp.asarray(teams))
-
-
-def find_policies(run_dir: str | Path) -> list[Path]:
-    """Every policy description in a run folder, each name once: ``policies/*.json``, then the
-    runner's ``cells/*/policies/*.json`` not already copied there (sorted)."""
-    base = Path(run_dir)
-    found = {p.name: p for p in sorted(base.glob("cells/*/policies/*.json"))}
-    found.update({p.name: p for p in sorted(base.glob("policies/*.json"))})
-    if not found:
-        raise FileNotFoundError(f"{run_dir}: no policies/*.json — is this a spacemarl run folder?")
-    return sorted(found.values())
+    """Rebuild the environment and learner of a saved CCEA policy file and load its teams."""
+    loaded = load_run_policies(json_path)
+    spec = TrainSpec.from_run_spec(loaded.spec)
+    return LoadedPolicies(
+        loaded.name, spec, loaded.env, loaded.params, _ccea(loaded.algo), loaded.policies
+    )
 
 
 def record_team(algo: CCEA, params: Any, team: Array, seed: int = 0) -> list[Any]:
-    """The states of one evaluation episode of ``team`` as a list (for rendering)."""
-    key = algo.evaluation_keys()[seed % algo.config.eval_episodes]
-    states, _ = jax.jit(
-        lambda k: record_episode(algo.env, params, team_act(algo.team_policy(team)), k)
-    )(key)
-    n = int(np.asarray(states.time).shape[0])
-    return [jax.tree_util.tree_map(lambda x, t=t: x[t], states) for t in range(n)]
+    """The states of evaluation episode ``seed`` (modulo their number) of ``team``, from the
+    reset to the episode's end (for rendering)."""
+    keys = evaluation_keys(algo.config.eval_seed, algo.config.eval_episodes)
+    key = keys[seed % algo.config.eval_episodes]
+    act = algo.make_policy(team)
+    states, steps = jax.jit(lambda k: record_episode(algo.env, params, act, k))(key)
+    return episode_states(states, steps)

@@ -113,7 +113,7 @@ def _check_folder(run_dir: Path, spec: RunSpec, resume: bool) -> bool:
         saved = read_json(stored)
         if saved != spec.to_json():
             raise ValueError(
-                f"{run_dir}: the folder belongs to another run spec; stored {saved}, "
+                f"{run_dir}: the folder belongs to another training spec; stored {saved}, "
                 f"asked {spec.to_json()}"
             )
     if checkpoint.exists() and not resume:
@@ -204,13 +204,15 @@ def train(
         check_int("train", "max_chunks", max_chunks, 1)
     if resume and run_dir is None:
         raise ValueError("train: resume=True needs a run_dir holding the checkpoint")
+    folder = Path(run_dir) if run_dir is not None else None
+    # before anything is built: a folder of another run is refused as such
+    has_checkpoint = folder is not None and _check_folder(folder, spec, resume)
     env, params, algo = build(spec)
     state = init_states(spec, algo, params)
-    folder = Path(run_dir) if run_dir is not None else None
     done = 0
     history: list[Any] = []
     if folder is not None:
-        if _check_folder(folder, spec, resume):
+        if has_checkpoint:
             state, metrics, done = load_checkpoint(folder / CHECKPOINT, algo, state)
             if metrics is not None:
                 history.append(metrics)
