@@ -1,27 +1,101 @@
-"""Reading learning curves: the points before a seed's first finished episode."""
+"""Learning curves: block means weighted by finished episodes, worked out by hand."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from flax import struct
 
-from spacemarl.pipeline.curves import backfill_unfinished
+from pipeline.tiny import corridor_a2c
+from spacemarl.algos.api import EpisodeMetrics, Metrics
+from spacemarl.pipeline import learning_curves, train
+from spacemarl.pipeline.curves import backfill_unfinished, block_ends, block_means
 
 
-def test_points_before_the_first_finished_episode_take_its_value() -> None:
-    # seed 0: nothing finished in blocks 0-1 (the curve's 0 there measured nothing), 7 from
-    # block 2 on; a later empty block (4) keeps what learning_curves gave it (the last value).
-    # seed 1: measured from the start, unchanged. seed 2: never finished, its zeros stay.
-    values = [[0.0, 0.0, 7.0, 9.0, 9.0], [3.0, 4.0, 5.0, 6.0, 7.0], [0.0] * 5]
-    finished = [[0, 0, 2, 1, 0], [1, 1, 1, 1, 1], [0] * 5]
-    out = backfill_unfinished(values, finished)
-    np.testing.assert_array_equal(
-        out, [[7.0, 7.0, 7.0, 9.0, 9.0], [3.0, 4.0, 5.0, 6.0, 7.0], [0.0] * 5]
+def test_block_means_by_hand() -> None:
+    values = np.array([[1.0, 2.0, 3.0, 4.0, 5.0]])
+    np.testing.assert_allclose(block_means(values, 2), [[1.5, 3.5, 5.0]])
+    np.testing.assert_allclose(block_means(values, 5), [[3.0]])
+    np.testing.assert_allclose(block_means(values, 1), values)
+    # weights: block 1 → (1·1 + 2·0) / 1 = 1; block 2 → (3·3 + 4·1) / 4 = 3.25;
+    # block 3 has no weight → its plain mean 5
+    weights = np.array([[1.0, 0.0, 3.0, 1.0, 0.0]])
+    np.testing.assert_allclose(block_means(values, 2, weights), [[1.0, 3.25, 5.0]])
+    assert block_ends(5, 2) == [2, 4, 5] and block_ends(4, 2) == [2, 4]
+
+
+@struct.dataclass
+class _Info:
+    objective: np.ndarray  # (S, U)
+    captured: np.ndarray  # (S, U, N)
+
+
+@struct.dataclass
+class _Learner:
+    loss: np.ndarray  # (S, U)
+    fitness: np.ndarray  # (S, U, N)
+
+
+def test_learning_curves_layout_and_values() -> None:
+    # one seed, 4 updates, 2 agents, log_every 2
+    finished = np.array([[2, 0, 1, 3]])
+    returns = np.array([[[1.0, 3.0], [9.0, 9.0], [0.0, 2.0], [4.0, 4.0]]])  # agent means 2,9,1,4
+    metrics = Metrics(
+        episodes=EpisodeMetrics(
+            returns=returns,
+            lengths=np.array([[10.0, 99.0, 6.0, 2.0]]),
+            finished=finished,
+            info=_Info(
+                objective=np.array([[0.5, 7.0, 1.0, 0.0]]),
+                captured=np.array([[[1, 3], [0, 0], [2, 2], [4, 6]]]),
+            ),
+        ),
+        learner=_Learner(
+            loss=np.array([[1.0, 3.0, 5.0, 7.0]]),
+            fitness=np.array([[[0.0, 2.0], [2.0, 4.0], [1.0, 1.0], [3.0, 3.0]]]),
+        ),
     )
-    assert out.dtype == np.float64
-    assert values[0][0] == 0.0  # the input is not changed
+    curves = learning_curves(metrics, 2)
+    assert curves["log_every"] == 2 and curves["updates"] == [2, 4]
+    episodes = curves["episodes"]
+    assert episodes["finished"] == [[2, 4]]
+    # block 1: only update 1 finished episodes; block 2: (1·1 + 4·3) / 4 = 3.25
+    np.testing.assert_allclose(episodes["returns"], [[2.0, 3.25]])
+    np.testing.assert_allclose(episodes["lengths"], [[10.0, (6.0 + 3 * 2.0) / 4]])
+    np.testing.assert_allclose(episodes["info"]["objective"], [[0.5, (1.0 + 0.0) / 4]])
+    # per-agent info: averaged over agents first (2, 0, 2, 5), then weighted
+    np.testing.assert_allclose(episodes["info"]["captured"], [[2.0, (2.0 + 3 * 5.0) / 4]])
+    # learner diagnostics: plain block means (fitness over agents first: 1, 3, 1, 3)
+    np.testing.assert_allclose(curves["learner"]["loss"], [[2.0, 6.0]])
+    np.testing.assert_allclose(curves["learner"]["fitness"], [[2.0, 2.0]])
 
 
-def test_shapes_must_agree() -> None:
-    with pytest.raises(ValueError, match="same"):
-        backfill_unfinished([[1.0, 2.0]], [[1, 1, 1]])
+def test_curves_of_a_run_match_its_metrics() -> None:
+    result = train(corridor_a2c(updates=6, chunk=6, log_every=3), progress=False)
+    curves = result.curves()
+    loss = np.asarray(result.metrics.learner.policy_loss, np.float64)
+    np.testing.assert_allclose(curves["learner"]["policy_loss"], loss.reshape(2, 2, 3).mean(-1))
+    finished = np.asarray(result.metrics.episodes.finished)
+    assert curves["episodes"]["finished"] == finished.reshape(2, 2, 3).sum(-1).tolist()
+    assert set(curves["learner"]) == {
+        "policy_loss",
+        "value_loss",
+        "entropy",
+        "grad_norm",
+        "forbidden_actions",
+        "env_steps",
+    }
+    assert set(curves["episodes"]["info"]) == {"at_goal", "forbidden_taken"}
+    assert np.asarray(curves["episodes"]["returns"]).shape == (2, 2)
+    with pytest.raises(ValueError, match="log_every = 0"):
+        learning_curves(result.metrics, 0)
+
+
+def test_backfill_unfinished_by_hand() -> None:
+    values = [[0.0, 0.0, 3.0, 4.0], [5.0, 6.0, 7.0, 8.0], [0.0, 0.0, 0.0, 0.0]]
+    finished = [[0, 0, 2, 1], [1, 0, 0, 3], [0, 0, 0, 0]]
+    out = backfill_unfinished(values, finished)
+    np.testing.assert_array_equal(out[:2], [[3.0, 3.0, 3.0, 4.0], [5.0, 6.0, 7.0, 8.0]])
+    np.testing.assert_array_equal(out[2], 0.0)  # never measured: keeps its zeros
+    with pytest.raises(ValueError, match=r"\(seeds, points\)"):
+        backfill_unfinished([1.0, 2.0], [1, 1])
