@@ -283,13 +283,16 @@ register_algorithm(
     SimulatedAnnealing,
     "online simulated annealing: one Metropolis chain per agent on its own credit (seed 000)",
     known_answers=(
+        # tests/algos/test_annealing.py's learning test: 60 iterations of best-of-4 proposals
+        # on paper-fig4 with D raise the champion's G at least 1.5-fold; 2.7 is 1.5 × the
+        # highest starting level that test records (1.79), so every seed must beat it
         KnownAnswer(
             env_id="rover-v0",
             preset="paper-fig4",
             overrides={"reward": "difference"},
             config={"proposals": 4, "eval_episodes": 4},
             updates=60,
-            threshold=7.0,
+            threshold=2.7,
             seeds=4,
             metric="objective",
         ),

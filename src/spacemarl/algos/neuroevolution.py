@@ -265,6 +265,9 @@ register_algorithm(
     Neuroevolution,
     "mutation-only neuroevolution of one homogeneous team network, random-pairs tournament",
     known_answers=(
+        # tests/algos/test_neuroevolution.py's learning test (population 16, 60 generations,
+        # global reward) with the level tests/algos/test_ccea.py asserts on the same task and
+        # objective: G > 7, clearly above random teams' G ≈ 4-5
         KnownAnswer(
             env_id="rover-v0",
             preset="paper-fig4",
