@@ -6,6 +6,7 @@ import json
 import math
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import jax
 import numpy as np
@@ -80,16 +81,16 @@ def test_step_counter_passes_values_through_and_refuses_unknown_trip_counts() ->
     rover, _ = make("rover-v0", "paper-fig4", reward="global")
     assert StepCounter(rover).reward == "global"
 
-    def step(c: StepCounter, s: object) -> object:
+    def step(c: StepCounter, s: Any) -> Any:
         return c.step(key, s, actions, params)[0]
 
-    def looped(c: StepCounter) -> Callable[[object], object]:
+    def looped(c: StepCounter) -> Callable[[Any], Any]:
         return lambda s: jax.lax.while_loop(lambda x: x.time < 3, lambda x: step(c, x), s)
 
-    def one_branch(c: StepCounter) -> Callable[[object], object]:
+    def one_branch(c: StepCounter) -> Callable[[Any], Any]:
         return lambda s: jax.lax.cond(s.time > 0, lambda x: step(c, x), lambda x: x, s)
 
-    def both_branches(c: StepCounter) -> Callable[[object], object]:
+    def both_branches(c: StepCounter) -> Callable[[Any], Any]:
         return lambda s: jax.lax.cond(s.time > 0, lambda x: step(c, x), lambda x: step(c, x), s)
 
     with pytest.raises(ValueError, match="while_loop"):

@@ -47,6 +47,7 @@ from spacemarl.bench.common import (
     DEFAULT_RESULTS,
     format_machine,
     format_rate,
+    load_average,
     machine_header,
     parse_positive_ints,
     positive_int,
@@ -403,9 +404,16 @@ def run_from_args(args: argparse.Namespace) -> int:
     lab = bench_lab_setting(args.generations, args.repeats)
     episodes = bench_episodes(args.batches, repeats=max(args.repeats, 3))
     ccea = bench_ccea(args.preset, args.population, args.seeds, args.generations, args.repeats)
+    after = load_average()
     print(format_report(episodes, lab, ccea))
-    result = {"kind": "spacemarl.bench_ccea_all", "lab_setting": lab, "episodes": episodes}
-    result["ccea"] = ccea
+    print(f"load average after: {'/'.join(str(x) for x in after)}")
+    result: dict[str, Any] = {
+        "kind": "spacemarl.bench_ccea_all",
+        "lab_setting": lab,
+        "episodes": episodes,
+        "ccea": ccea,
+        "load_average_after": after,
+    }
     if not args.no_save:
         print(f"saved: {save_result(result, args.results, name='bench_ccea')}")
     return 0

@@ -50,6 +50,7 @@ from spacemarl.bench.common import (
     DEFAULT_RESULTS,
     format_machine,
     format_rate,
+    load_average,
     machine_header,
     parse_setting,
     positive_int,
@@ -232,7 +233,7 @@ def bench_learners(
     Returns:
         ``kind``, ``protocol``, ``settings`` (the environments tried), ``seeds``,
         ``updates_per_call``, ``repeats``, ``machine`` (:func:`machine_header`, taken before
-        the runs) and ``results``: one row per learner.
+        the runs), ``load_average_after`` and ``results``: one row per learner.
     """
     import spacemarl.algos  # noqa: F401  (registers the learners)
     from spacemarl.algos.api import algorithm_spec, registered_algorithms
@@ -265,6 +266,7 @@ def bench_learners(
         "updates_per_call": updates,
         "repeats": repeats,
         "machine": machine,
+        "load_average_after": load_average(),
         "results": results,
     }
 
@@ -274,7 +276,8 @@ def format_table(result: Mapping[str, Any]) -> str:
     lines = [
         f"spacemarl bench learners: {result['seeds']} seed(s) vmapped, "
         f"{result['updates_per_call']} updates per call, median of {result['repeats']} calls",
-        f"machine: {format_machine(result.get('machine', {}))}",
+        f"machine: {format_machine(result.get('machine', {}))}; load average after: "
+        f"{'/'.join(str(x) for x in result.get('load_average_after', []))}",
         "",
         "| learner | env (preset) | agents | env-steps / update | team env-steps/s "
         "| agent-steps/s | updates/s | compile s | first call s |",
