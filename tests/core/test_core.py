@@ -24,6 +24,7 @@ from spacemarl.core import (
     GlobalState,
     MultiAgentEnv,
     MultiDiscrete,
+    ObservationEntities,
     TimeStep,
     check_env,
     make,
@@ -376,7 +377,12 @@ class Toy(MultiAgentEnv[ToyState, ToyParams]):
     def global_state(self, state, params):
         if "global_state" in self.breaks:
             return state.pos
-        return jnp.broadcast_to(state.pos, (self.num_agents, self.num_agents))
+        rows = jnp.broadcast_to(state.pos, (self.num_agents, self.num_agents))
+        if "global_state_dtype" in self.breaks:
+            return rows.astype(jnp.int32)
+        if "global_state_nan" in self.breaks:
+            return rows / 0.0 * 0.0
+        return rows
 
 
 def scan_steps(env, params, n_steps, key=0, action=0.5):
@@ -509,6 +515,8 @@ def test_check_env_passes_a_correct_toy():
         ("obs_bounds", "obs outside the observation spec"),
         ("mask", "an alive agent has no allowed action"),
         ("global_state", "global_state has shape"),
+        ("global_state_dtype", "global_state has dtype int32, expected float32"),
+        ("global_state_nan", r"global_state has shape \(2, 2\) or non-finite values"),
         ("impure", "jit step vs eager: values differ"),
     ],
 )
@@ -560,3 +568,241 @@ def test_check_env_catches_late_truncation():
 
     with pytest.raises(EnvCheckError, match="no truncation at max_steps 3"):
         check_env(LateTruncation(), ToyParams())
+
+
+# -- the core's fields: final_alive, global_state, final_global_state, team_state -------------
+class MortalToy(Toy):
+    """Agent 0 is down from time 2 on, so an episode ending at time 3 ends with it dead while
+    the next episode starts with it alive."""
+
+    def _ts(self, state, reward, terminated):
+        ts = super()._ts(state, reward, terminated)
+        alive = jnp.arange(self.num_agents) > 0
+        return ts.replace(alive=jnp.where(state.time < 2, True, alive))
+
+
+def test_core_fields_on_the_step_that_ends_an_episode():
+    env = MortalToy(max_steps=3)
+    first, (_, ts) = scan_steps(env, ToyParams(), 4)
+    assert np.asarray(ts.truncated).tolist() == [False, False, True, False]
+    alive, final_alive = np.asarray(ts.alive), np.asarray(ts.final_alive)
+    np.testing.assert_array_equal(
+        final_alive, [[True, True], [False, True], [False, True], [True, True]]
+    )
+    # the step that ends the episode: the new episode's alive set, the old one's final
+    np.testing.assert_array_equal(alive[2], [True, True])
+    gs, final_gs = np.asarray(ts.global_state), np.asarray(ts.final_global_state)
+    obs, final_obs = np.asarray(ts.obs), np.asarray(ts.final_obs)
+    # the toy's rows hold every position: the final rows the ending episode's (time 3), the
+    # others the reset's (in [0, 1))
+    np.testing.assert_allclose(final_gs[2], np.broadcast_to(final_obs[2, :, 0], (2, 2)))
+    np.testing.assert_allclose(gs[2], np.broadcast_to(obs[2, :, 0], (2, 2)))
+    assert (final_gs[2] > 1.0).all() and (gs[2] < 1.0).all()
+    for t in (0, 1, 3):
+        np.testing.assert_array_equal(gs[t], final_gs[t])
+        np.testing.assert_array_equal(alive[t], final_alive[t])
+    np.testing.assert_array_equal(first.final_alive, first.alive)
+    # the default team state flattens the rows
+    team = MortalToy().team_state(ts.global_state[2], ToyParams())
+    np.testing.assert_array_equal(team, gs[2].reshape(-1))
+    check_env(env, ToyParams())
+
+
+def _broken_step(base, **change):
+    """A subclass of ``base`` whose public step breaks one core field (``change``: field →
+    function of the time step)."""
+
+    class Broken(base):
+        def step(self, key, state, actions, params):
+            state, ts = super().step(key, state, actions, params)
+            return state, ts.replace(**{name: f(ts) for name, f in change.items()})
+
+    return Broken
+
+
+@pytest.mark.parametrize(
+    ("base", "change", "message"),
+    [
+        (Toy, {"final_alive": lambda ts: ~ts.final_alive}, "final_alive differs from alive"),
+        (
+            MortalToy,  # final_alive taken after the merge: the new episode's alive set
+            {"final_alive": lambda ts: ts.alive},
+            "final_alive after an auto-reset vs the alive set of the state step_once reached",
+        ),
+        (
+            Toy,
+            {"global_state": lambda ts: ts.global_state + 1.0},
+            "global_state vs env.global_state of the returned state",
+        ),
+        (
+            Toy,  # a global state that keeps the ending episode's after an auto-reset
+            {"global_state": lambda ts: ts.final_global_state},
+            "global_state vs env.global_state of the returned state",
+        ),
+        (
+            Toy,  # the final global state computed after the merge (a wrapper's view)
+            {"final_global_state": lambda ts: ts.global_state},
+            "final_global_state after an auto-reset vs env.global_state of the state step_once",
+        ),
+        (
+            Toy,
+            {"final_global_state": lambda ts: ts.final_global_state * 2.0},
+            "final_global_state differs from global_state although the episode goes on",
+        ),
+        (Toy, {"global_state": lambda ts: None}, "step: global_state is None"),
+        (Toy, {"final_alive": lambda ts: None}, "step: final_alive is None"),
+        (
+            Toy,
+            {"final_global_state": lambda ts: ts.final_global_state[:, :1]},
+            r"step: final_global_state has shape \(2, 1\), expected \(2, 2\)",
+        ),
+        (
+            Toy,
+            {"final_alive": lambda ts: ts.final_alive.astype(jnp.int32)},
+            "step: final_alive has dtype int32, expected bool",
+        ),
+    ],
+    ids=lambda x: x.__name__ if isinstance(x, type) else str(x)[:40],
+)
+def test_check_env_catches_broken_core_fields(base, change, message):
+    with pytest.raises(EnvCheckError, match=message):
+        check_env(_broken_step(base, **change)(), ToyParams())
+
+
+def test_check_env_catches_a_global_state_after_reset_that_is_not_resets():
+    class StaleReset(Toy):  # the core's reset fields, but global_state of a moved state
+        def reset(self, key, params):
+            state, ts = super().reset(key, params)
+            return state, ts.replace(global_state=ts.global_state + 1.0)
+
+    with pytest.raises(EnvCheckError, match=r"reset: global_state vs env\.global_state"):
+        check_env(StaleReset(), ToyParams())
+
+
+class CompactTeam(Toy):
+    """A team state of its own: every row repeats the positions, so one row is the team's."""
+
+    def __init__(self, breaks=(), **kw):
+        super().__init__(**kw)
+        self.team_breaks = set(breaks)
+
+    def team_state(self, global_state, params):
+        team = global_state[0]
+        if "shape" in self.team_breaks:
+            return global_state
+        if "nan" in self.team_breaks:
+            return team / 0.0 * 0.0
+        if "dtype" in self.team_breaks:
+            return team.astype(jnp.int32)
+        if "batched" in self.team_breaks and type(global_state).__name__ == "BatchTracer":
+            return team + 1.0  # behaves differently under vmap
+        return team
+
+
+def test_check_env_passes_a_compact_team_state():
+    env = CompactTeam()
+    check_env(env, ToyParams())
+    rows = jnp.asarray([[1.0, 2.0], [1.0, 2.0]])
+    np.testing.assert_array_equal(env.team_state(rows, ToyParams()), [1.0, 2.0])
+    # wrappers pass the environment's own team state through
+    np.testing.assert_array_equal(AgentIds(env).team_state(rows, ToyParams()), [1.0, 2.0])
+
+
+@pytest.mark.parametrize(
+    ("breaks", "message"),
+    [
+        ("shape", r"reset: team_state has shape \(2, 2\), expected one vector"),
+        ("nan", "reset: team_state holds NaN or inf"),
+        ("dtype", "reset: team_state has dtype int32, expected float32"),
+        ("batched", "batched team_state vs unbatched"),
+    ],
+)
+def test_check_env_catches_broken_team_states(breaks, message):
+    with pytest.raises(EnvCheckError, match=message):
+        check_env(CompactTeam(breaks=(breaks,)), ToyParams())
+
+
+# -- per-dimension observation bounds and entity layouts ------------------------------------
+def test_check_env_reads_per_dimension_observation_bounds():
+    class TimeBounded(Toy):  # obs = (position, time): time in [0, max_steps]
+        def observation_spec(self, params):
+            return Box([-math.inf, 0.0], [math.inf, float(self.max_steps)], (2,))
+
+    class TooTight(Toy):
+        def observation_spec(self, params):
+            return Box([-math.inf, 0.0], [math.inf, 1.0], (2,))
+
+    check_env(TimeBounded(), ToyParams())
+    with pytest.raises(
+        EnvCheckError, match=r"obs outside the observation spec: agent 0, entry 1 = 2 not in"
+    ):
+        check_env(TooTight(), ToyParams())
+
+
+class EntityToy(MortalToy):
+    """obs = (own position, time, then per teammate j ≠ i: (position_j − position_i, alive_j)),
+    declared as entities: self_dim 2, n − 1 rows of 2 with the presence flag in column 1."""
+
+    def __init__(self, layout=None, **kw):
+        super().__init__(**kw)
+        self.layout = layout
+
+    def _ts(self, state, reward, terminated):
+        ts = super()._ts(state, reward, terminated)
+        n = self.num_agents
+        others = np.array([[j for j in range(n) if j != i] for i in range(n)])
+        offset = state.pos[others] - state.pos[:, None]  # (n, n − 1)
+        present = ts.alive[others].astype(jnp.float32)
+        rows = jnp.stack([offset, present], axis=-1).reshape(n, -1)
+        obs = jnp.concatenate([ts.obs, rows], axis=-1).astype(jnp.float32)
+        return ts.replace(obs=obs, final_obs=obs)
+
+    def observation_spec(self, params):
+        return Box(-math.inf, math.inf, (2 + 2 * (self.num_agents - 1),))
+
+    def observation_entities(self, params):
+        if self.layout is not None:
+            return self.layout
+        return ObservationEntities(
+            self_dim=2, n_entities=self.num_agents - 1, entity_dim=2, presence_index=1
+        )
+
+
+def test_entity_toy_passes_and_its_rows_are_the_teammates():
+    env = EntityToy(n=3, max_steps=3)
+    check_env(env, ToyParams())
+    check_env(GlobalState(AgentIds(env)), ToyParams())
+    _, (_, ts) = scan_steps(env, ToyParams(), 2)
+    layout = env.observation_entities(ToyParams())
+    own, rows, present = layout.split(ts.obs[1])  # time 2: agent 0 is down
+    pos = np.asarray(own)[:, 0]
+    np.testing.assert_allclose(np.asarray(rows)[1, :, 0], [pos[0] - pos[1], pos[2] - pos[1]])
+    np.testing.assert_array_equal(present, [[True, True], [False, True], [False, True]])
+
+
+@pytest.mark.parametrize(
+    ("layout", "message"),
+    [
+        (
+            ObservationEntities(self_dim=2, n_entities=2, entity_dim=3),
+            r"self_dim 2 \+ n_entities 2 × entity_dim 3 = 8, but the observation has 6 entries",
+        ),
+        (
+            ObservationEntities(self_dim=2, n_entities=2, entity_dim=2, presence_index=0),
+            r"reset: obs's entity presence flags \(column 0 of each entity row\) hold",
+        ),
+        ((2, 2, 2), r"observation_entities returned \(2, 2, 2\), not ObservationEntities"),
+    ],
+)
+def test_check_env_catches_bad_entity_layouts(layout, message):
+    with pytest.raises(EnvCheckError, match=message):
+        check_env(EntityToy(layout=layout, n=3), ToyParams())
+
+
+def test_check_env_needs_a_flat_box_for_entities():
+    class Grid(EntityToy):
+        def observation_spec(self, params):
+            return Box(-math.inf, math.inf, (2, 3))
+
+    with pytest.raises(EnvCheckError, match="observation_entities needs a flat Box observation"):
+        check_env(Grid(n=3), ToyParams())

@@ -1,10 +1,12 @@
-"""Environment contract: base class, time steps, specs, wrappers, registry and conformance check."""
+"""Environment contract: base class, time steps, specs, the shared fault model, wrappers, registry
+and conformance check."""
 
 from spacemarl.core.check import EnvCheckError, check_env, sample_actions
 from spacemarl.core.env import MultiAgentEnv
+from spacemarl.core.faults import FaultParams, corrupt_readings, sample_faults, still_alive
 from spacemarl.core.params import param, validate_fields
 from spacemarl.core.registry import make, register, registered, spec
-from spacemarl.core.spaces import Box, Discrete, MultiDiscrete, Space
+from spacemarl.core.spaces import Box, Discrete, MultiDiscrete, ObservationEntities, Space
 from spacemarl.core.types import TimeStep
 from spacemarl.core.wrappers import AgentIds, EpisodeStatistics, GlobalState, Wrapper
 
@@ -14,18 +16,23 @@ __all__ = [
     "Discrete",
     "EnvCheckError",
     "EpisodeStatistics",
+    "FaultParams",
     "GlobalState",
     "MultiAgentEnv",
     "MultiDiscrete",
+    "ObservationEntities",
     "Space",
     "TimeStep",
     "Wrapper",
     "check_env",
+    "corrupt_readings",
     "make",
     "param",
     "register",
     "registered",
     "sample_actions",
+    "sample_faults",
     "spec",
+    "still_alive",
     "validate_fields",
 ]

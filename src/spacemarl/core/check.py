@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from spacemarl.core.env import MultiAgentEnv
-from spacemarl.core.spaces import Box, Discrete, MultiDiscrete, Space
+from spacemarl.core.spaces import Box, Discrete, MultiDiscrete, ObservationEntities, Space
 from spacemarl.core.types import TimeStep
 
 Array = jax.Array
@@ -33,7 +33,12 @@ def sample_actions(env: MultiAgentEnv[Any, Any], key: Array, ts: TimeStep, param
 
 
 def _rollout(env: MultiAgentEnv[Any, Any], key: Array, params: Any, n_steps: int) -> Any:
-    """Scan a random-action rollout; returns the stacked time steps ``(n_steps, …)``."""
+    """Scan a random-action rollout.
+
+    Returns the stacked ``(n_steps, …)`` time steps, ``state.time`` of the returned states,
+    ``env.global_state`` of the returned states and ``env.team_state`` of each time step's
+    ``global_state``.
+    """
     key_reset, key_run = jax.random.split(key)
     state, ts = env.reset(key_reset, params)
 
@@ -42,16 +47,35 @@ def _rollout(env: MultiAgentEnv[Any, Any], key: Array, params: Any, n_steps: int
         k_act, k_step = jax.random.split(k)
         actions = sample_actions(env, k_act, ts, params)
         state, ts = env.step(k_step, state, actions, params)
-        return (state, ts), (ts, state.time)
+        rows = env.global_state(state, params)
+        team = env.team_state(ts.global_state, params)
+        return (state, ts), (ts, state.time, rows, team)
 
     _, out = jax.lax.scan(body, (state, ts), jax.random.split(key_run, n_steps))
     return out
 
 
-def _check_timestep(env: MultiAgentEnv[Any, Any], ts: TimeStep, params: Any, where: str) -> None:
+CORE_FIELDS = ("final_alive", "global_state", "final_global_state")
+"""The time-step fields the core's ``reset``/``step_once``/``step`` fill (``complete``)."""
+
+
+def _check_timestep(
+    env: MultiAgentEnv[Any, Any],
+    ts: TimeStep,
+    params: Any,
+    where: str,
+    state_dim: int,
+    entities: ObservationEntities | None = None,
+) -> None:
     n = env.num_agents
     obs_spec: Space = env.observation_spec(params)
     n_actions = env.n_actions(params)
+    for name in CORE_FIELDS:
+        if getattr(ts, name) is None:
+            _fail(
+                f"{where}: {name} is None; the core's reset/step/step_once fill it "
+                "(MultiAgentEnv.complete), so an override must keep it"
+            )
     expected = {
         "obs": ((n, *obs_spec.shape), np.float32),
         "final_obs": ((n, *obs_spec.shape), np.float32),
@@ -59,8 +83,11 @@ def _check_timestep(env: MultiAgentEnv[Any, Any], ts: TimeStep, params: Any, whe
         "terminated": ((), np.bool_),
         "truncated": ((), np.bool_),
         "alive": ((n,), np.bool_),
+        "final_alive": ((n,), np.bool_),
         "action_mask": ((n, n_actions), np.bool_),
         "final_action_mask": ((n, n_actions), np.bool_),
+        "global_state": ((n, state_dim), np.float32),
+        "final_global_state": ((n, state_dim), np.float32),
     }
     for name, (shape, dtype) in expected.items():
         value = np.asarray(getattr(ts, name))
@@ -68,7 +95,7 @@ def _check_timestep(env: MultiAgentEnv[Any, Any], ts: TimeStep, params: Any, whe
             _fail(f"{where}: {name} has shape {value.shape}, expected {shape}")
         if value.dtype != dtype:
             _fail(f"{where}: {name} has dtype {value.dtype}, expected {np.dtype(dtype)}")
-    for name in ("obs", "final_obs", "reward"):
+    for name in ("obs", "final_obs", "reward", "global_state", "final_global_state"):
         if not np.all(np.isfinite(np.asarray(getattr(ts, name)))):
             _fail(f"{where}: {name} holds NaN or inf")
     for leaf in jax.tree_util.tree_leaves(ts.info):
@@ -76,13 +103,62 @@ def _check_timestep(env: MultiAgentEnv[Any, Any], ts: TimeStep, params: Any, whe
         if np.issubdtype(arr.dtype, np.floating) and not np.all(np.isfinite(arr)):
             _fail(f"{where}: info holds NaN or inf")
     if isinstance(obs_spec, Box):
-        obs = np.asarray(ts.obs)
-        if np.any(obs < obs_spec.low) or np.any(obs > obs_spec.high):
-            _fail(f"{where}: obs outside the observation spec [{obs_spec.low}, {obs_spec.high}]")
+        for name in ("obs", "final_obs"):
+            obs = np.asarray(getattr(ts, name))
+            low, high = obs_spec.low_array, obs_spec.high_array
+            outside = (obs < low) | (obs > high)
+            if np.any(outside):
+                agent, *entry = (int(i) for i in np.argwhere(outside)[0])
+                at = tuple(entry)
+                _fail(
+                    f"{where}: {name} outside the observation spec: agent {agent}, entry "
+                    f"{at[0] if len(at) == 1 else at} = {obs[(agent, *at)]:g} not in "
+                    f"[{low[at]:g}, {high[at]:g}]"
+                )
+    if entities is not None and entities.presence_index is not None:
+        for name in ("obs", "final_obs"):
+            _, rows, _ = entities.split(jnp.asarray(getattr(ts, name)))
+            flag = np.asarray(rows)[..., entities.presence_index]
+            if not np.all((flag == 0.0) | (flag == 1.0)):
+                _fail(
+                    f"{where}: {name}'s entity presence flags (column {entities.presence_index} "
+                    f"of each entity row) hold {sorted(set(flag.ravel().tolist()))[:5]}; "
+                    "expected only 0 and 1"
+                )
     mask = np.asarray(ts.action_mask)
     alive = np.asarray(ts.alive)
     if np.any(alive & ~mask.any(axis=-1)):
         _fail(f"{where}: an alive agent has no allowed action")
+
+
+def _check_entities(env: MultiAgentEnv[Any, Any], params: Any) -> ObservationEntities | None:
+    """The environment's entity layout, checked against its observation spec (or ``None``)."""
+    layout = env.observation_entities(params)
+    if layout is None:
+        return None
+    if not isinstance(layout, ObservationEntities):
+        _fail(f"observation_entities returned {layout!r}, not ObservationEntities or None")
+    obs_spec = env.observation_spec(params)
+    if not isinstance(obs_spec, Box) or len(obs_spec.shape) != 1:
+        _fail(f"observation_entities needs a flat Box observation; the spec is {obs_spec!r}")
+    if layout.obs_dim != obs_spec.shape[0]:
+        _fail(
+            f"observation_entities: self_dim {layout.self_dim} + n_entities "
+            f"{layout.n_entities} × entity_dim {layout.entity_dim} = {layout.obs_dim}, but the "
+            f"observation has {obs_spec.shape[0]} entries"
+        )
+    return layout
+
+
+def _check_team_state(team: Any, where: str) -> None:
+    """Fail unless ``team`` is one finite float32 vector ``(team_dim,)``."""
+    arr = np.asarray(team)
+    if arr.ndim != 1:
+        _fail(f"{where}: team_state has shape {arr.shape}, expected one vector (team_dim,)")
+    if arr.dtype != np.float32:
+        _fail(f"{where}: team_state has dtype {arr.dtype}, expected float32")
+    if not np.all(np.isfinite(arr)):
+        _fail(f"{where}: team_state holds NaN or inf")
 
 
 def _trees_close(a: Any, b: Any, what: str, rtol: float = 1e-5, atol: float = 1e-5) -> None:
@@ -111,54 +187,89 @@ def check_env(
     """Check that ``env`` with ``params`` honours the environment contract.
 
     Checks: reset/step run eagerly, under ``jit`` and under ``vmap``; shapes and dtypes match the
-    specs; values are finite; the same key gives the same trajectory; batched == unbatched;
-    jit == eager; auto-reset happens exactly at the time limit (``state.time`` restarts, ``obs``
-    is the reset observation, ``final_obs`` the last one); masks and ``alive`` are consistent;
-    ``global_state`` is ``(n_agents, d)`` and finite. Raises :class:`EnvCheckError` on failure.
+    specs; values are finite; observations lie inside the (per-dimension) observation bounds;
+    the same key gives the same trajectory; batched == unbatched; jit == eager; auto-reset
+    happens exactly at the time limit (``state.time`` restarts, ``obs`` is the reset
+    observation, ``final_obs`` the last one); masks and ``alive`` are consistent.
+
+    The core's fields: ``global_state`` is ``(n_agents, d) float32``, finite and equal to
+    ``env.global_state`` of the returned state (the reset's after an auto-reset);
+    ``final_alive``, ``final_action_mask`` and ``final_global_state`` equal ``alive``,
+    ``action_mask`` and ``global_state`` while the episode goes on and, after an auto-reset,
+    describe the state ``step_once`` reached (computed before the merge); ``team_state`` of the
+    global state is one finite float32 vector, the same batched and unbatched.
+
+    An ``observation_entities`` layout must add up to the observation width, and its presence
+    flags must be 0 or 1. Raises :class:`EnvCheckError` on failure.
     """
     key = jax.random.PRNGKey(seed)
     steps = n_steps if n_steps is not None else env.max_steps + 3
     spec = env.action_spec(params)
     if not isinstance(spec, Discrete | Box | MultiDiscrete):
         _fail(f"action_spec returned {spec!r}, not a spacemarl space")
+    entities = _check_entities(env, params)
 
     # eager reset / step
     state, ts = env.reset(key, params)
-    _check_timestep(env, ts, params, "reset")
     if int(state.time) != 0:
         _fail(f"reset: state.time is {int(state.time)}, expected 0")
     gs = np.asarray(env.global_state(state, params))
     if gs.ndim != 2 or gs.shape[0] != env.num_agents or not np.all(np.isfinite(gs)):
         _fail(f"global_state has shape {gs.shape} or non-finite values")
+    if gs.dtype != np.float32:
+        _fail(f"global_state has dtype {gs.dtype}, expected float32")
+    state_dim = gs.shape[1]
+
+    def check(ts: TimeStep, where: str) -> None:
+        _check_timestep(env, ts, params, where, state_dim, entities)
+
+    check(ts, "reset")
+    _trees_close(ts.global_state, gs, "reset: global_state vs env.global_state of the state")
+    _trees_close(ts.final_alive, ts.alive, "reset: final_alive vs alive")
+    _trees_close(ts.final_global_state, gs, "reset: final_global_state vs global_state")
+    team = env.team_state(ts.global_state, params)
+    _check_team_state(team, "reset")
     actions = sample_actions(env, jax.random.PRNGKey(seed + 1), ts, params)
     if not bool(jnp.all(jax.vmap(spec.contains)(actions))):
         _fail("sampled actions are not contained in action_spec")
     k_step = jax.random.PRNGKey(seed + 2)
     eager_state, eager_ts = env.step(k_step, state, actions, params)
-    _check_timestep(env, eager_ts, params, "step")
+    check(eager_ts, "step")
 
     # jit == eager
     jit_reset = jax.jit(env.reset)
     jit_step = jax.jit(env.step)
+    jit_team = jax.jit(env.team_state)
     _trees_close(jit_reset(key, params), (state, ts), "jit reset vs eager reset")
     _trees_close(
         jit_step(k_step, state, actions, params), (eager_state, eager_ts), "jit step vs eager"
     )
+    _trees_close(jit_team(ts.global_state, params), team, "jit team_state vs eager")
 
     # same key → same trajectory; a full rollout with auto-reset
     rollout = jax.jit(lambda k: _rollout(env, k, params, steps))
     out1 = rollout(key)
     out2 = rollout(key)
     _trees_close(out1, out2, "same key, two rollouts")
-    traj, times = out1
+    # host copies once: the per-step checks below slice NumPy arrays, not device arrays
+    traj, times, state_rows, teams = jax.tree_util.tree_map(np.asarray, out1)
     for t in range(steps):
-        _check_timestep(env, jax.tree_util.tree_map(lambda x, t=t: x[t], traj), params, f"step {t}")
+        check(jax.tree_util.tree_map(lambda x, t=t: x[t], traj), f"step {t}")
+    rows_close = np.isclose(traj.global_state, state_rows, rtol=1e-5, atol=1e-5)
+    rows_close = rows_close.reshape(steps, -1).all(axis=-1)
+    if not rows_close.all():
+        _fail(
+            f"step {int(np.argmin(rows_close))}: global_state vs env.global_state of the "
+            "returned state: values differ"
+        )
+    if teams.shape[1:] != np.shape(team):
+        _fail(f"team_state has shape {teams.shape[1:]} after a step, {np.shape(team)} at reset")
+    for t in range(steps):
+        _check_team_state(teams[t], f"step {t}")
 
     # auto-reset and truncation
-    done = np.asarray(traj.terminated | traj.truncated)
-    times = np.asarray(times)
-    truncated = np.asarray(traj.truncated)
-    terminated = np.asarray(traj.terminated)
+    done = traj.terminated | traj.truncated
+    truncated, terminated = traj.truncated, traj.terminated
     if np.any(truncated & terminated):
         _fail("a step is both terminated and truncated")
     expected_time = 0
@@ -171,44 +282,69 @@ def check_env(
             if truncated[t] and expected_time != env.max_steps and not early:
                 _fail(f"step {t}: truncated after {expected_time} steps, max_steps {env.max_steps}")
             expected_time = 0
-        else:
-            if times[t] != expected_time:
-                _fail(f"step {t}: state.time {times[t]}, expected {expected_time}")
-            if expected_time >= env.max_steps:
-                _fail(f"step {t}: no truncation at max_steps {env.max_steps}")
-            same = np.array_equal(np.asarray(traj.obs[t]), np.asarray(traj.final_obs[t]))
-            if not same:
-                _fail(f"step {t}: final_obs differs from obs although the episode goes on")
-            same_mask = np.array_equal(
-                np.asarray(traj.action_mask[t]), np.asarray(traj.final_action_mask[t])
-            )
-            if not same_mask:
-                _fail(
-                    f"step {t}: final_action_mask differs from action_mask although the episode "
-                    "goes on"
-                )
+            continue
+        if times[t] != expected_time:
+            _fail(f"step {t}: state.time {times[t]}, expected {expected_time}")
+        if expected_time >= env.max_steps:
+            _fail(f"step {t}: no truncation at max_steps {env.max_steps}")
+        # while the episode goes on, each final_* field is its current twin, exactly
+        for name in ("obs", "action_mask", "alive", "global_state"):
+            now, final = getattr(traj, name)[t], getattr(traj, f"final_{name}")[t]
+            if not np.array_equal(now, final):
+                _fail(f"step {t}: final_{name} differs from {name} although the episode goes on")
 
-    # the observation after an auto-reset is the reset observation for the reset key
-    reset_state, reset_ts = env.reset(jax.random.PRNGKey(seed + 3), params)
-    s, t_ = reset_state, reset_ts
+    # the step that ends an episode: final_* fields from the state step_once reached, the
+    # others from the reset for the reset key
+    jit_step_once = jax.jit(env.step_once)
+    s, t_ = jit_reset(jax.random.PRNGKey(seed + 3), params)
     k = jax.random.PRNGKey(seed + 4)
     for _ in range(env.max_steps + 1):
         k, k_act, k_step = jax.random.split(k, 3)
         a = sample_actions(env, k_act, t_, params)
         s_next, t_next = jit_step(k_step, s, a, params)
         if bool(t_next.done):
-            _, want = env.reset_env(jax.random.split(k_step)[1], params)
-            _trees_close(t_next.obs, want.obs, "obs after auto-reset vs reset_env obs")
             break
         s, t_ = s_next, t_next
     else:
         _fail(f"no episode ended within max_steps + 1 = {env.max_steps + 1} steps")
+    k_once, k_reset = jax.random.split(k_step)
+    reached, reached_ts = jit_step_once(k_once, s, a, params)
+    check(reached_ts, "step_once")
+    for name in ("obs", "action_mask", "alive", "global_state"):
+        _trees_close(
+            getattr(reached_ts, f"final_{name}"),
+            getattr(reached_ts, name),
+            f"step_once: final_{name} vs {name} (no auto-reset)",
+        )
+    reset_state, want = jit_reset(k_reset, params)
+    _trees_close(t_next.obs, want.obs, "obs after auto-reset vs reset_env obs")
+    _trees_close(t_next.alive, want.alive, "alive after an auto-reset vs reset's alive")
+    _trees_close(
+        t_next.global_state, want.global_state, "global_state after an auto-reset vs reset's"
+    )
+    _trees_close(
+        t_next.global_state,
+        env.global_state(reset_state, params),
+        "global_state after an auto-reset vs env.global_state of the reset state",
+    )
+    _trees_close(t_next.final_obs, reached_ts.obs, "final_obs vs the obs step_once reached")
+    _trees_close(
+        t_next.final_alive,
+        reached_ts.alive,
+        "final_alive after an auto-reset vs the alive set of the state step_once reached",
+    )
+    _trees_close(
+        t_next.final_global_state,
+        env.global_state(reached, params),
+        "final_global_state after an auto-reset vs env.global_state of the state step_once reached",
+    )
 
     # batched == unbatched
     keys = jax.random.split(jax.random.PRNGKey(seed + 5), batch)
     b_state, b_ts = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))(keys, params)
     b_actions = jax.vmap(lambda k, t: sample_actions(env, k, t, params))(keys, b_ts)
     b_next = jax.jit(jax.vmap(env.step, in_axes=(0, 0, 0, None)))(keys, b_state, b_actions, params)
+    b_team = jax.jit(jax.vmap(env.team_state, in_axes=(0, None)))(b_next[1].global_state, params)
     for b in range(batch):
         one_state, one_ts = jit_reset(keys[b], params)
         _trees_close(
@@ -221,4 +357,7 @@ def check_env(
             jax.tree_util.tree_map(lambda x, b=b: x[b], b_next),
             one_next,
             "batched step vs unbatched",
+        )
+        _trees_close(
+            b_team[b], jit_team(one_next[1].global_state, params), "batched team_state vs unbatched"
         )

@@ -14,7 +14,7 @@ from typing import Any, Generic, Protocol, TypeVar
 import jax
 import jax.numpy as jnp
 
-from spacemarl.core.spaces import Discrete, Space
+from spacemarl.core.spaces import Discrete, ObservationEntities, Space
 from spacemarl.core.types import TimeStep
 
 Array = jax.Array
@@ -35,7 +35,9 @@ class MultiAgentEnv(ABC, Generic[State, Params]):
 
     Subclasses set ``num_agents`` and ``max_steps`` (the episode's time limit, static because it
     fixes rollout shapes) in their constructor and implement ``default_params``, ``reset_env``,
-    ``step_env``, ``observation_spec``, ``action_spec`` and ``global_state``.
+    ``step_env``, ``observation_spec``, ``action_spec`` and ``global_state``. They may override
+    ``team_state`` (a compact team-level state for mixers) and ``observation_entities`` (an
+    observation that lists teammates as rows).
     """
 
     num_agents: int
@@ -83,6 +85,19 @@ class MultiAgentEnv(ABC, Generic[State, Params]):
         """
         del params
         return jnp.reshape(global_state, (-1,))
+
+    def observation_entities(self, params: Params) -> ObservationEntities | None:
+        """The entity layout of one agent's observation, or ``None`` for a flat vector.
+
+        An environment whose observation lists teammates (or other entities) in rows of equal
+        width declares it here, so a learner can attend over the rows (masking absent ones by
+        the presence flag) instead of reading one flat vector; see
+        :class:`~spacemarl.core.spaces.ObservationEntities`. ``check_env`` checks that the
+        layout adds up to the observation width and that presence flags are 0 or 1. The
+        default is ``None``: the observation is flat.
+        """
+        del params
+        return None
 
     # -- public API ------------------------------------------------------------------------
     def complete(self, state: State, ts: TimeStep, params: Params) -> TimeStep:

@@ -13,10 +13,11 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from flax import struct
 
 from spacemarl.core.env import MultiAgentEnv
-from spacemarl.core.spaces import Box, Space
+from spacemarl.core.spaces import Box, ObservationEntities, Space
 from spacemarl.core.types import TimeStep
 
 Array = jax.Array
@@ -85,6 +86,14 @@ class Wrapper(MultiAgentEnv[Any, Any]):
     def global_state(self, state: Any, params: Any) -> Array:
         """The wrapped environment's global state."""
         return self.env.global_state(self.unwrap_state(state), params)
+
+    def team_state(self, global_state: Array, params: Any) -> Array:
+        """The wrapped environment's team state."""
+        return self.env.team_state(global_state, params)
+
+    def observation_entities(self, params: Any) -> ObservationEntities | None:
+        """The wrapped environment's observation entity layout."""
+        return self.env.observation_entities(params)
 
     def render(self, state: Any, params: Any) -> Any:
         """Render the wrapped environment."""
@@ -180,11 +189,23 @@ class AgentIds(Wrapper):
         return inner[0], self._add_ids(inner[1])
 
     def observation_spec(self, params: Any) -> Space:
-        """The inner observation spec widened by ``n_agents``."""
+        """The inner observation spec widened by ``n_agents`` entries bounded by ``[0, 1]``."""
         inner = self.env.observation_spec(params)
         if not isinstance(inner, Box) or len(inner.shape) != 1:
             raise TypeError("AgentIds needs a flat Box observation spec")
-        return Box(min(inner.low, 0.0), max(inner.high, 1.0), (inner.shape[0] + self.num_agents,))
+        n = self.num_agents
+        low = np.concatenate([inner.low_array, np.zeros(n)])
+        high = np.concatenate([inner.high_array, np.ones(n)])
+        return Box(low, high, (inner.shape[0] + n,), inner.dtype)
+
+    def observation_entities(self, params: Any) -> ObservationEntities | None:
+        """The inner layout with the ids as ``n_agents`` more own features (at the end)."""
+        inner = self.env.observation_entities(params)
+        if inner is None:
+            return None
+        return dataclasses.replace(
+            inner, self_dim=inner.self_dim + self.num_agents, entity_start=inner.start
+        )
 
 
 @struct.dataclass

@@ -17,7 +17,8 @@ def to_gymnasium(space: Any, seed: int | None = None) -> gymnasium.spaces.Space[
     * ``Discrete(n)`` → ``gymnasium.spaces.Discrete(n, dtype=int32)``;
     * ``MultiDiscrete(nvec)`` → ``gymnasium.spaces.MultiDiscrete(nvec, dtype=int32)``;
     * ``Box(low, high, shape)`` → ``gymnasium.spaces.Box(low, high, shape, dtype)`` (float32 by
-      default; infinite bounds are kept).
+      default; infinite bounds are kept; per-dimension bounds become arrays of the space's
+      shape).
 
     Args:
         space: a spacemarl space.
@@ -43,7 +44,10 @@ def to_gymnasium(space: Any, seed: int | None = None) -> gymnasium.spaces.Space[
         if not np.issubdtype(dtype, np.floating):
             raise TypeError(f"to_gymnasium: Box dtype {dtype} is not a floating-point dtype")
         result = gymnasium.spaces.Box(
-            low=_bound(space.low), high=_bound(space.high), shape=tuple(space.shape), dtype=dtype
+            low=_bound(space.low, dtype),
+            high=_bound(space.high, dtype),
+            shape=tuple(space.shape),
+            dtype=dtype,
         )
     else:
         raise TypeError(
@@ -54,10 +58,11 @@ def to_gymnasium(space: Any, seed: int | None = None) -> gymnasium.spaces.Space[
     return result
 
 
-def _bound(value: Any) -> Any:
-    """A Box bound as a Python float when scalar (so Gymnasium broadcasts it), else an array."""
+def _bound(value: Any, dtype: np.dtype[Any]) -> Any:
+    """A Box bound as a Python float when scalar (so Gymnasium broadcasts it), else the
+    per-dimension array (already of the space's shape) in the space's dtype."""
     arr = np.asarray(value, dtype=np.float64)
-    return float(arr) if arr.ndim == 0 else arr
+    return float(arr) if arr.ndim == 0 else arr.astype(dtype)
 
 
 class MaskedDiscrete(gymnasium.spaces.Discrete):
