@@ -214,13 +214,15 @@ register_algorithm(
     "cooperative co-evolution: one population of flat MLPs per agent, fitness = own credit",
     known_answers=(
         # tests/algos/test_ccea.py's learning threshold: on paper-fig4 random teams reach
-        # G ≈ 4-5, and 20 generations of CCEA with D (population 12) reach G > 7
+        # G ≈ 4-5, and 20 generations of CCEA with D (population 12) reach G > 7 on average
+        # over seeds; every seed must here, so the budget is doubled (at 20 the weakest of 3
+        # seeds measured 6.72, the others 9.90 and 10.64)
         KnownAnswer(
             env_id="rover-v0",
             preset="paper-fig4",
             overrides={"reward": "difference"},
             config={"population_size": 12, "eval_episodes": 2},
-            updates=20,
+            updates=40,
             threshold=7.0,
             metric="objective",
         ),
