@@ -12,7 +12,8 @@ import pytest
 from spacemarl.analysis.claims import find_claim, read_claims
 from spacemarl.experiments import REPRODUCTIONS, rover_rewards
 from spacemarl.experiments.framework import ReproductionOutcome, run_reproduction
-from spacemarl.experiments.training import evaluate_teams, find_policies, load_policies
+from spacemarl.experiments.rover_sweeps import final_g
+from spacemarl.pipeline.policies import find_policies, load_policies
 
 REPRODUCTION = rover_rewards.REPRODUCTION
 
@@ -44,6 +45,8 @@ def test_smoke_run_writes_the_report_folder(smoke_run: ReproductionOutcome) -> N
         "results/random-local-n=2.json",
         "cells/paper-fig4-difference/policies/paper-fig4-difference.msgpack",
         "cells/random-global/policies/random-global.json",
+        "cells/random-global-annealing/policies/random-global-annealing.json",
+        "figures/learning_curves_random_annealing.png",
     ):
         assert (run_dir / name).stat().st_size > 0, name
     report = (run_dir / "report.md").read_text()
@@ -54,31 +57,40 @@ def test_smoke_run_writes_the_report_folder(smoke_run: ReproductionOutcome) -> N
     size = rover_rewards.SIZES["smoke"]
     with (run_dir / "results" / "curves_random.csv").open() as handle:
         rows = list(csv.DictReader(handle))
-    assert len(rows) == len(rover_rewards.REWARDS) * size.seeds * size.generations
+    # one curve point per generation's worth of training episodes, for both learners
+    assert len(rows) == 2 * len(rover_rewards.REWARDS) * size.seeds * size.generations
+    episodes = sorted({int(r["training_episodes"]) for r in rows if r["learner"] == "annealing"})
+    assert episodes == [size.population * g for g in range(1, size.generations + 1)]
     claims = read_claims(run_dir / "claims.json")
     assert claims == smoke_run.claims
-    assert [(c.labels["preset"], c.statement) for c in claims] == [
-        *((p, c) for p in size.presets for c in ("D > G", "G > P", "D > P")),
-        ("paper-fig4", "D > G at r_c = 2"),
-        ("random", "D > G with 2 rovers"),
-        ("random", "D > G with 8 rovers"),
-        ("random", "(D/G − 1) grows 2 → 8 rovers"),
+    main = [
+        (p, learner, c)
+        for p in size.presets
+        for learner in ("ccea", "annealing")
+        for c in ("D > G", "G > P", "D > P")
     ]
-    assert {c.labels["learner"] for c in claims} == {"ccea"}
-    # the claims the quick claim test asserts are marked, where this size has them
-    assert [(c.labels["preset"], c.statement) for c in claims if c.asserted] == [
-        ("paper-fig4", "D > G"),
-        ("random", "D > G"),
-        ("random", "D > G with 8 rovers"),
+    assert [(c.labels["preset"], c.labels["learner"], c.statement) for c in claims] == [
+        *main,
+        ("paper-fig4", "ccea", "D > G at r_c = 2"),
+        ("random", "ccea", "D > G with 2 rovers"),
+        ("random", "ccea", "D > G with 8 rovers"),
+        ("random", "ccea", "(D/G − 1) grows 2 → 8 rovers"),
+    ]
+    # the claims the quick claim test asserts are marked, where this size has them; no
+    # simulated-annealing claim is asserted
+    assert [
+        (c.labels["preset"], c.labels["learner"], c.statement) for c in claims if c.asserted
+    ] == [
+        ("paper-fig4", "ccea", "D > G"),
+        ("random", "ccea", "D > G"),
+        ("random", "ccea", "D > G with 8 rovers"),
     ]
     # the 8-rover point of the team sweep is the main `random` cell, trained once
     assert not (run_dir / "results" / "random-global-n=8.json").exists()
-    assert len(list((run_dir / "results").glob("*-*.json"))) == 6 + 5 + 3
+    assert len(list((run_dir / "results").glob("*-*.json"))) == 12 + 5 + 3
     # D > G is the seed-paired difference of the two cells' final G
-    finals = {
-        r: np.asarray(smoke_run.results[f"random-{r}"]["final"]) for r in ("difference", "global")
-    }
-    claim = find_claim(claims, "D > G", preset="random")
+    finals = {r: final_g(smoke_run.results[f"random-{r}"]) for r in ("difference", "global")}
+    claim = find_claim(claims, "D > G", preset="random", learner="ccea")
     assert claim.per_seed == pytest.approx(finals["difference"] - finals["global"])
     assert claim.estimate == pytest.approx(np.mean(finals["difference"] - finals["global"]))
 
@@ -87,19 +99,21 @@ def test_rerun_into_the_same_folder_skips_finished_cells(
     smoke_run: ReproductionOutcome,
 ) -> None:
     again = run_reproduction(REPRODUCTION, "smoke", run_dir=smoke_run.run_dir, progress=False)
-    assert again.cells_run == [] and len(again.cells_skipped) == 6 + 5 + 3
+    assert again.cells_run == [] and len(again.cells_skipped) == 12 + 5 + 3
     assert again.claims == smoke_run.claims
     for reward in rover_rewards.REWARDS:
-        key = f"random-{reward}"
-        np.testing.assert_array_equal(again.results[key]["final"], smoke_run.results[key]["final"])
+        key = f"random-{reward}-annealing"
+        np.testing.assert_array_equal(final_g(again.results[key]), final_g(smoke_run.results[key]))
 
 
-def test_saved_policies_reload_to_the_reported_values(smoke_run: ReproductionOutcome) -> None:
-    path = smoke_run.run_dir / "cells" / "random-difference" / "policies" / "random-difference.json"
+@pytest.mark.parametrize("key", ["random-difference", "paper-fig4-local-annealing"])
+def test_saved_policies_reload_to_the_reported_values(
+    smoke_run: ReproductionOutcome, key: str
+) -> None:
+    path = smoke_run.run_dir / "cells" / key / "policies" / f"{key}.json"
     assert path in find_policies(smoke_run.run_dir)
-    loaded = load_policies(path)
-    finals = evaluate_teams(loaded.algo, loaded.params, loaded.teams)
-    np.testing.assert_allclose(finals, smoke_run.results["random-difference"]["final"], rtol=1e-5)
+    finals = load_policies(path).evaluate().score("objective")
+    np.testing.assert_allclose(finals, final_g(smoke_run.results[key]), rtol=1e-5)
 
 
 def test_registry_lists_the_reproduction() -> None:
@@ -130,8 +144,13 @@ ASSERTED_AT_QUICK = {
 
 @pytest.mark.claim
 def test_quick_claim_difference_beats_global(tmp_path: Path) -> None:
+    # CCEA only: no simulated-annealing claim is asserted, so its cells would only cost time
     quick = dataclasses.replace(
-        rover_rewards.SIZES["quick"], radii=(1.0, float("inf")), team_sizes=(4, 8), gif=False
+        rover_rewards.SIZES["quick"],
+        radii=(1.0, float("inf")),
+        team_sizes=(4, 8),
+        learners=("ccea",),
+        gif=False,
     )
     outcome = run_reproduction(
         REPRODUCTION.with_size("quick", quick), "quick", tmp_path, progress=False, command=["test"]
@@ -139,7 +158,7 @@ def test_quick_claim_difference_beats_global(tmp_path: Path) -> None:
     assert {(c.labels["preset"], c.statement) for c in outcome.claims if c.asserted} == (
         ASSERTED_AT_QUICK
     )
-    assert len(outcome.results["random-difference"]["final"]) >= 8
+    assert len(final_g(outcome.results["random-difference"])) >= 8
     for preset, statement in sorted(ASSERTED_AT_QUICK):
         claim = find_claim(outcome.claims, statement, preset=preset, learner="ccea")
         assert claim.holds, claim

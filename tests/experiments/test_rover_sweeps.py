@@ -23,7 +23,8 @@ SEEDS = 6
 
 
 def _result(values: np.ndarray) -> dict[str, object]:
-    return {"final": values.tolist()}
+    # the part of a pipeline cell's result the sweeps read: final G per seed
+    return {"evaluation": {"info": {"objective": values.tolist()}}}
 
 
 def test_keys_name_only_what_differs_from_the_preset() -> None:
@@ -33,6 +34,8 @@ def test_keys_name_only_what_differs_from_the_preset() -> None:
     assert cell_key("random", "difference", team_overrides("random", 16)) == (
         "random-difference-n=16"
     )
+    # CCEA's keys carry no learner (the keys of earlier run folders); other learners' do
+    assert cell_key("random", "local", {}, "annealing") == "random-local-annealing"
 
 
 def test_grid_trains_every_spec_once() -> None:
@@ -40,10 +43,17 @@ def test_grid_trains_every_spec_once() -> None:
     cells = rover_rewards.grid(size)
     keys = [c.key for c in cells]
     assert len(keys) == len(set(keys))
-    # main 2 presets × 3 rewards; radius: 2 finite radii × 4 rewards + D(PO) at ∞;
-    # team: sizes 4 and 16 × 3 rewards (8 is the main `random` cell)
-    assert len(cells) == 6 + (2 * 4 + 1) + 2 * 3
+    # main 2 presets × 2 learners × 3 rewards; radius: 2 finite radii × 4 rewards + D(PO) at
+    # ∞; team: sizes 4 and 16 × 3 rewards (8 is the main `random` cell)
+    assert len(cells) == 12 + (2 * 4 + 1) + 2 * 3
     specs = {c.key: c.kwargs["spec"] for c in cells}
+    # the same seeds, evaluation episodes and training episodes for both learners
+    ccea, annealing = specs["random-global"], specs["random-global-annealing"]
+    assert (ccea["algo"], annealing["algo"]) == ("ccea", "annealing")
+    assert ccea["updates"] * ccea["config"]["population_size"] == 2 * annealing["updates"]
+    for field in ("seeds", "seed", "eval_seed", "eval_episodes", "overrides"):
+        assert ccea[field] == annealing[field], field
+    assert ccea["config"]["eval_episodes"] == annealing["config"]["eval_episodes"] == 4
     assert specs["paper-fig4-global-rc=1"]["overrides"] == {
         "communication_radius": 1.0,
         "reward": "global",

@@ -1,17 +1,24 @@
 """Reproduction ``rover-rewards`` (seed 000, Fig. 11 at full observability): G, P and D.
 
 The document reports final system performance D > T(G) > P at full observability, and (for the
-papers it builds on) D beating G by up to 400 %. This reproduction trains CCEA teams with each
-reward on the same seeds, evaluates every champion team on the same fixed evaluation keys, and
-reports learning curves, final-G figures, a GIF of the best team, the trained policies and the
-claims with paired-seed bootstrap intervals — for two settings: the document's Fig. 4 layout
+papers it builds on) D beating G by up to 400 %. This reproduction trains teams with each reward
+on the same seeds with two learners — CCEA, and the document's own learner, online simulated
+annealing (one network and one annealing chain per rover) — evaluates every trained team on the
+same fixed evaluation episodes, and reports learning curves, final-G figures, a GIF of the best
+team, the trained policies and the claims with paired-seed bootstrap intervals, per learner and
+for two settings: the document's Fig. 4 layout
 (``paper-fig4``) and the ``random`` preset, where POIs of values 1–10 are redrawn every episode
 and rovers that start together compete for the same POIs (the congestion in which a local
 reward misleads). From ``smoke`` on (not at ``quick``, the demo) it adds the
 communication-radius and team-size sweeps of :mod:`spacemarl.experiments.rover_sweeps`.
 
-It runs on the reproduction framework (:mod:`spacemarl.experiments.framework`): this module
-supplies its sizes, its cells (:func:`grid`) and its analysis (:func:`analyse`).
+Both learners get the same training budget in episodes: CCEA plays ``population`` team episodes
+a generation, simulated annealing two (the current team and one proposal) an iteration, so it
+runs ``generations × population / 2`` iterations. The sweeps use CCEA.
+
+It runs on the reproduction framework (:mod:`spacemarl.experiments.framework`) and trains
+through the pipeline (:mod:`spacemarl.pipeline`): this module supplies its sizes, its cells
+(:func:`grid`) and its analysis (:func:`analyse`).
 """
 
 from __future__ import annotations
@@ -24,29 +31,35 @@ from typing import Any
 
 import numpy as np
 
-from spacemarl.algos.ccea import CCEAConfig
 from spacemarl.analysis import plots
 from spacemarl.analysis.claims import Claim
 from spacemarl.analysis.report import write_csv
 from spacemarl.analysis.stats import bootstrap_ci, iqm
 from spacemarl.credit.structures import SHORT_NAMES
 from spacemarl.envs.rover.render import render_episode
-from spacemarl.experiments.cells import training_cell
 from spacemarl.experiments.framework import Analysis, Reproduction, ResultsByKey, Section
 from spacemarl.experiments.rover_sweeps import (
     BEATS,
+    DEFAULT_LEARNER,
     QUANTITY,
     analyse_radius,
     analyse_team,
     cell_key,
+    final_g,
     sweep_cells,
 )
-from spacemarl.experiments.training import TrainSpec, load_policies, record_team
+from spacemarl.pipeline.cell import spec_cell
+from spacemarl.pipeline.policies import load_policies, record_policy_episode
+from spacemarl.pipeline.spec import RunSpec
 from spacemarl.runner import Cell
 
 NAME = "rover-rewards"
 REWARDS: tuple[str, ...] = ("global", "local", "difference")
-LEARNER = "ccea"
+LEARNERS: tuple[str, ...] = ("ccea", "annealing")
+LEARNER_NAMES = {"ccea": "CCEA", "annealing": "simulated annealing"}
+ENV_ID = "rover-v0"
+SEED = 0  # seed i of every cell trains with jax.random.split(PRNGKey(SEED), seeds)[i]
+EVAL_SEED = 1234  # the fixed evaluation episodes, shared by every cell
 # (better, worse, what the document reports); each holds when the 95 % interval of the
 # seed-paired difference of final G lies above 0 (rule BEATS, fixed before any run)
 CLAIMS: tuple[tuple[str, str, str], ...] = (
@@ -55,16 +68,16 @@ CLAIMS: tuple[tuple[str, str, str], ...] = (
     ("difference", "local", "D > P at full observability (Fig. 11)"),
 )
 # The claims the quick claim test asserts (preset, learner, statement), chosen before it first
-# ran: D > G is the only main claim that held in every quick run; the sweep claims are those
-# that held at the medium size (docs/reproductions/rover-rewards.md). Every other claim is
-# reported only.
+# ran: with CCEA, D > G is the only main claim that held in every quick run; the sweep claims
+# are those that held at the medium size (docs/reproductions/rover-rewards.md). Every other
+# claim — every simulated-annealing claim among them — is reported only.
 ASSERTED: frozenset[tuple[str, str, str]] = frozenset(
     {
-        ("paper-fig4", LEARNER, "D > G"),
-        ("random", LEARNER, "D > G"),
-        ("paper-fig4", LEARNER, "D > G at r_c = 1"),
-        ("random", LEARNER, "D > G with 4 rovers"),
-        ("random", LEARNER, "D > G with 8 rovers"),
+        ("paper-fig4", "ccea", "D > G"),
+        ("random", "ccea", "D > G"),
+        ("paper-fig4", "ccea", "D > G at r_c = 1"),
+        ("random", "ccea", "D > G with 4 rovers"),
+        ("random", "ccea", "D > G with 8 rovers"),
     }
 )
 
@@ -84,7 +97,32 @@ class Size:
     radius_preset: str = "paper-fig4"
     team_sizes: tuple[int, ...] = ()  # rovers per team of the team-size sweep
     team_preset: str = "random"
+    learners: tuple[str, ...] = LEARNERS  # of the main comparison (the sweeps use CCEA)
     gif: bool = True  # render the best team's evaluation episode
+
+    def __post_init__(self) -> None:
+        unknown = [name for name in self.learners if name not in LEARNERS]
+        if unknown or not self.learners:
+            raise ValueError(
+                f"Size.learners = {self.learners!r} is not allowed; expected a non-empty "
+                f"subset of {LEARNERS}"
+            )
+
+    def updates(self, learner: str) -> int:
+        """Training updates of ``learner``: the same training episodes for every learner.
+
+        CCEA: ``generations`` (``population`` team episodes each); simulated annealing:
+        ``generations × population / 2`` iterations (two team episodes each).
+        """
+        return self.generations if learner == "ccea" else self.generations * self.population // 2
+
+    def episodes_per_update(self, learner: str) -> int:
+        """Training episodes a learner plays per update (the x-axis of the curves)."""
+        return self.population if learner == "ccea" else 2
+
+    def log_every(self, learner: str) -> int:
+        """Updates per curve point: one generation's worth of episodes for every learner."""
+        return 1 if learner == "ccea" else max(self.population // 2, 1)
 
 
 INF = float("inf")
@@ -120,32 +158,47 @@ SIZES: dict[str, Size] = {
 }
 
 
-def spec_for(size: Size, preset: str, reward: str, overrides: dict[str, Any]) -> TrainSpec:
-    """The training cell of ``reward`` on ``preset`` with ``overrides``; same seeds and keys."""
-    return TrainSpec(
-        env_id="rover-v0",
+def spec_for(
+    size: Size, preset: str, reward: str, overrides: dict[str, Any], learner: str = "ccea"
+) -> RunSpec:
+    """The run of ``learner`` with ``reward`` on ``preset`` with ``overrides``.
+
+    Every run has the same seeds (:data:`SEED`), the same training budget in episodes
+    (:meth:`Size.updates`) and the same fixed evaluation episodes (:data:`EVAL_SEED`,
+    ``size.eval_episodes``), which the learners' own training curves use too.
+    """
+    if learner == "ccea":
+        config: dict[str, Any] = {"population_size": size.population}
+    elif learner == "annealing":
+        config = {}  # the document's settings are the defaults (SPEC ROVER DETAILS)
+    else:
+        raise ValueError(f"{NAME}: learner = {learner!r} is not allowed; expected {LEARNERS}")
+    updates = size.updates(learner)
+    return RunSpec(
+        env_id=ENV_ID,
+        algo=learner,
         preset=preset,
         overrides={**size.overrides, **overrides, "reward": reward},
-        config=CCEAConfig(population_size=size.population, eval_episodes=size.eval_episodes),
+        config={**config, "eval_episodes": size.eval_episodes, "eval_seed": EVAL_SEED},
         seeds=size.seeds,
-        generations=size.generations,
-        chunk=size.chunk,
-        seed=0,
+        updates=updates,
+        chunk=min(size.chunk * size.log_every(learner), updates),
+        log_every=size.log_every(learner),
+        seed=SEED,
+        eval_episodes=size.eval_episodes,
+        eval_seed=EVAL_SEED,
     )
 
 
-def specs_for(size: Size, preset: str) -> dict[str, TrainSpec]:
-    """The full-observability cell of every reward on ``preset``."""
-    return {reward: spec_for(size, preset, reward, {}) for reward in REWARDS}
-
-
 def grid(size: Size) -> list[Cell]:
-    """Every cell of a run: the main comparison, then the sweeps; no spec trained twice."""
-    cells = {
-        cell_key(preset, reward, {}): training_cell(cell_key(preset, reward, {}), spec)
-        for preset in size.presets
-        for reward, spec in specs_for(size, preset).items()
-    }
+    """Every cell of a run: the main comparison (every learner), then the sweeps (CCEA); no
+    spec trained twice."""
+    cells: dict[str, Cell] = {}
+    for preset in size.presets:
+        for learner in size.learners:
+            for reward in REWARDS:
+                key = cell_key(preset, reward, {}, learner)
+                cells[key] = spec_cell(key, spec_for(size, preset, reward, {}, learner))
     for cell in sweep_cells(
         lambda preset, reward, o: spec_for(size, preset, reward, o),
         size.radius_preset,
@@ -157,12 +210,12 @@ def grid(size: Size) -> list[Cell]:
     return list(cells.values())
 
 
-def main_claims(finals: Mapping[str, np.ndarray], preset: str) -> list[Claim]:
-    """The document's claims on ``preset``: every pair of :data:`CLAIMS`, paired by seed.
+def main_claims(finals: Mapping[str, np.ndarray], preset: str, learner: str) -> list[Claim]:
+    """The document's claims on ``preset`` with ``learner``: every pair of :data:`CLAIMS`.
 
     Args:
         finals: reward -> ``(n_seeds,)`` final G of the same seeds.
-        preset: the preset (a label of every claim).
+        preset, learner: where the claims were measured (their labels).
     """
     return [
         Claim.paired(
@@ -172,7 +225,7 @@ def main_claims(finals: Mapping[str, np.ndarray], preset: str) -> list[Claim]:
             document,
             quantity=QUANTITY,
             rule=BEATS,
-            labels={"preset": preset, "learner": LEARNER},
+            labels={"preset": preset, "learner": learner},
         )
         for better, worse, document in CLAIMS
     ]
@@ -190,36 +243,71 @@ def mark_asserted(claims: list[Claim]) -> list[Claim]:
     ]
 
 
+@dataclass(frozen=True)
+class MainResults:
+    """The main comparison of one preset and learner, read from its cells' results.
+
+    Attributes:
+        final: reward -> ``(seeds,)`` final G on the fixed evaluation episodes.
+        champion: reward -> ``(seeds, points)`` the learner's champion (CCEA) or current
+            (annealing) team's G on the same episodes, at every curve point.
+        training: reward -> ``(seeds, points)`` mean G of the training episodes.
+        episodes: ``(points,)`` training episodes played by each curve point's end.
+    """
+
+    final: dict[str, np.ndarray]
+    champion: dict[str, np.ndarray]
+    training: dict[str, np.ndarray]
+    episodes: np.ndarray
+
+
+def main_results(results: ResultsByKey, size: Size, preset: str, learner: str) -> MainResults:
+    """The main cells of ``preset`` and ``learner`` (every reward) from the runner's results."""
+    cells = {r: results[cell_key(preset, r, {}, learner)] for r in REWARDS}
+    curves = {r: c["curves"] for r, c in cells.items()}
+    updates = np.asarray(next(iter(curves.values()))["updates"], np.int64)
+    return MainResults(
+        final={r: final_g(c) for r, c in cells.items()},
+        champion={
+            r: np.asarray(c["learner"]["champion_objective"], np.float64) for r, c in curves.items()
+        },
+        training={
+            r: np.asarray(c["episodes"]["info"]["objective"], np.float64) for r, c in curves.items()
+        },
+        episodes=updates * size.episodes_per_update(learner),
+    )
+
+
 def analyse(results: ResultsByKey, size: Size, run_dir: Path) -> Analysis:
     """Claims, figures and report sections of a run from every cell's result.
 
-    Writes ``results/final_<preset>.csv`` and ``results/curves_<preset>.csv``, the figures
-    under ``figures/`` and, with ``size.gif``, ``figures/best_team.gif`` (the cell and seed with
-    the highest final G, replayed on its first evaluation episode).
+    Writes ``results/final_<preset>.csv`` and ``results/curves_<preset>.csv`` (every learner),
+    the figures under ``figures/`` and, with ``size.gif``, ``figures/best_team.gif`` (the cell
+    and seed with the highest final G, replayed on the first evaluation episode).
     """
-    finals: dict[str, dict[str, np.ndarray]] = {}
+    main = {
+        preset: {learner: main_results(results, size, preset, learner) for learner in size.learners}
+        for preset in size.presets
+    }
     figures: dict[str, Path] = {}
     claims: list[Claim] = []
-    for preset in size.presets:
-        keys = {reward: cell_key(preset, reward, {}) for reward in REWARDS}
-        finals[preset] = {r: np.asarray(results[k]["final"]) for r, k in keys.items()}
-        curves = {r: np.asarray(results[k]["champion"]) for r, k in keys.items()}
-        mean_team = {r: np.asarray(results[k]["mean_team"]) for r, k in keys.items()}
-        _write_results(run_dir, preset, finals[preset], curves, mean_team)
-        figures.update(_figures(run_dir, preset, finals[preset], curves, size))
-        claims += main_claims(finals[preset], preset)
-    sections = [_setting(size), _finals_section(finals)]
-    learner = {"learner": LEARNER}
+    for preset, by_learner in main.items():
+        _write_results(run_dir, preset, by_learner)
+        figures.update(_figures(run_dir, preset, by_learner))
+        for learner, measured in by_learner.items():
+            claims += main_claims(measured.final, preset, learner)
+    sections = [_setting(size), _finals_section(main)]
+    sweep_labels = {"learner": DEFAULT_LEARNER}
     if size.radii:
         figs, rows, section = analyse_radius(
-            results, size.radius_preset, size.radii, run_dir, labels=learner
+            results, size.radius_preset, size.radii, run_dir, labels=sweep_labels
         )
         figures.update(figs)
         claims += rows
         sections.append(section)
     if size.team_sizes:
         figs, rows, section = analyse_team(
-            results, size.team_preset, size.team_sizes, run_dir, labels=learner
+            results, size.team_preset, size.team_sizes, run_dir, labels=sweep_labels
         )
         figures.update(figs)
         claims += rows
@@ -231,105 +319,129 @@ def analyse(results: ResultsByKey, size: Size, run_dir: Path) -> Analysis:
 
 def _best_team_gif(results: ResultsByKey, run_dir: Path) -> dict[str, Path]:
     """Render the team with the highest final G of any cell (ties: the larger key)."""
-    best = max(results, key=lambda k: (max(results[k]["final"]), k))
+    best = max(results, key=lambda k: (float(np.max(final_g(results[k]))), k))
     loaded = load_policies(run_dir / "cells" / best / results[best]["policies"])
-    seed = int(np.argmax(results[best]["final"]))
-    states = record_team(loaded.algo, loaded.params, loaded.teams[seed])
+    seed = int(np.argmax(final_g(results[best])))
+    states = record_policy_episode(loaded, seed)
     path = render_episode(
         loaded.env, loaded.params, states, str(run_dir / "figures" / "best_team.gif")
     )
     return {f"best team ({best}, seed {seed})": Path(path)}
 
 
-def _write_results(
-    run_dir: Path,
-    preset: str,
-    finals: dict[str, np.ndarray],
-    curves: dict[str, np.ndarray],
-    mean_team: dict[str, np.ndarray],
-) -> None:
+def _write_results(run_dir: Path, preset: str, by_learner: Mapping[str, MainResults]) -> None:
     write_csv(
         run_dir / "results" / f"final_{preset}.csv",
-        ["preset", "reward", "seed", "final_G"],
+        ["preset", "learner", "reward", "seed", "final_G"],
         (
-            [preset, r, seed, float(v)]
-            for r, values in finals.items()
+            [preset, learner, r, seed, float(v)]
+            for learner, measured in by_learner.items()
+            for r, values in measured.final.items()
             for seed, v in enumerate(values)
         ),
     )
     write_csv(
         run_dir / "results" / f"curves_{preset}.csv",
-        ["preset", "reward", "seed", "generation", "champion_G", "mean_team_G"],
+        ["preset", "learner", "reward", "seed", "training_episodes", "champion_G", "training_G"],
         (
-            [preset, r, seed, gen + 1, float(curve[seed, gen]), float(mean_team[r][seed, gen])]
-            for r, curve in curves.items()
+            [
+                preset,
+                learner,
+                r,
+                seed,
+                int(episodes),
+                float(curve[seed, point]),
+                float(measured.training[r][seed, point]),
+            ]
+            for learner, measured in by_learner.items()
+            for r, curve in measured.champion.items()
             for seed in range(curve.shape[0])
-            for gen in range(curve.shape[1])
+            for point, episodes in enumerate(measured.episodes)
         ),
     )
 
 
-def _figures(
-    run_dir: Path,
-    preset: str,
-    finals: dict[str, np.ndarray],
-    curves: dict[str, np.ndarray],
-    size: Size,
-) -> dict[str, Path]:
+def _figures(run_dir: Path, preset: str, by_learner: Mapping[str, MainResults]) -> dict[str, Path]:
     fig_dir = run_dir / "figures"
-    generations = np.arange(1, size.generations + 1)
-    return {
-        f"learning curves, {preset}": plots.learning_curves(
-            {SHORT_NAMES[r]: c for r, c in curves.items()},
-            generations,
-            fig_dir / f"learning_curves_{preset}.png",
-            title=f"CCEA on {preset}: champion team G (IQM, 95 % CI over seeds)",
-            xlabel="generation",
+    figures: dict[str, Path] = {}
+    for learner, measured in by_learner.items():
+        name = LEARNER_NAMES[learner]
+        # CCEA's figure keeps the file name of the runs before the second learner
+        suffix = "" if learner == DEFAULT_LEARNER else f"_{learner}"
+        figures[f"learning curves, {preset}, {name}"] = plots.learning_curves(
+            {SHORT_NAMES[r]: c for r, c in measured.champion.items()},
+            measured.episodes,
+            fig_dir / f"learning_curves_{preset}{suffix}.png",
+            title=f"{name} on {preset}: trained team's G (IQM, 95 % CI over seeds)",
+            xlabel="training episodes",
             ylabel="system objective G",
-        ),
-        f"final G, {preset}": plots.final_bars(
-            {SHORT_NAMES[r]: f for r, f in finals.items()},
-            fig_dir / f"final_G_{preset}.png",
-            title=f"{preset}: final G on the fixed evaluation episodes",
-            ylabel="system objective G",
-        ),
-    }
+        )
+    figures[f"final G, {preset}"] = plots.final_bars(
+        {
+            f"{SHORT_NAMES[r]} ({LEARNER_NAMES[learner]})": values
+            for learner, measured in by_learner.items()
+            for r, values in measured.final.items()
+        },
+        fig_dir / f"final_G_{preset}.png",
+        title=f"{preset}: final G on the fixed evaluation episodes",
+        ylabel="system objective G",
+    )
+    return figures
 
 
 def _setting(size: Size) -> Section:
     presets = ", ".join(f"`{p}`" for p in size.presets)
-    return Section(
-        "Setting",
-        [
-            f"- presets {presets} {size.overrides or ''}; {size.seeds} seeds (the same for "
-            f"every reward), CCEA with population {size.population} per rover, "
-            f"{size.generations} generations",
-            "- `paper-fig4` is the document's Fig. 4 layout; `random` redraws POIs of value "
-            "1–10 every episode, so rovers that start together compete for the same POIs "
-            "(congestion)",
-            f"- evaluation: the champion team (each population's best network), greedy, on "
-            f"{size.eval_episodes} fixed evaluation episodes shared by every method",
-        ],
-    )
-
-
-def _finals_section(finals: dict[str, dict[str, np.ndarray]]) -> Section:
     lines = [
-        "| preset | reward | IQM | 95 % CI of the IQM | mean | seeds |",
-        "| --- | --- | --- | --- | --- | --- |",
+        f"- presets {presets} {size.overrides or ''}; {size.seeds} seeds (the same for every "
+        "reward and learner); every learner plays the same number of training episodes, "
+        f"{size.generations * size.population} per seed",
+        "- `paper-fig4` is the document's Fig. 4 layout; `random` redraws POIs of value 1–10 "
+        "every episode, so rovers that start together compete for the same POIs (congestion)",
     ]
-    for preset, by_reward in finals.items():
-        for reward, values in by_reward.items():
-            low, high = bootstrap_ci(values)
-            lines.append(
-                f"| {preset} | {SHORT_NAMES[reward]} | {iqm(values):.3f} | "
-                f"[{float(low):.3f}, {float(high):.3f}] | {np.mean(values):.3f} | {len(values)} |"
-            )
+    if "ccea" in size.learners:
+        lines.append(
+            f"- CCEA: population {size.population} per rover, {size.updates('ccea')} "
+            "generations; the trained team is the champion (each population's best network)"
+        )
+    if "annealing" in size.learners:
+        lines.append(
+            f"- simulated annealing (the document's learner): one network and one annealing "
+            f"chain per rover, {size.updates('annealing')} iterations of one proposal each "
+            "(default settings: p_mut 0.1, σ 0.2, T_0 0.1, cooling 0.995); the trained team is "
+            "the current team"
+        )
+    lines.append(
+        f"- evaluation: the trained team, greedy, on {size.eval_episodes} fixed evaluation "
+        "episodes shared by every cell"
+    )
+    if size.radii or size.team_sizes:
+        lines.append("- the sweeps train CCEA")
+    return Section("Setting", lines)
+
+
+def _finals_section(main: Mapping[str, Mapping[str, MainResults]]) -> Section:
+    learners = list(next(iter(main.values())))
+    names = [LEARNER_NAMES[learner] for learner in learners]
+    lines = [
+        "Final G (IQM over seeds, 95 % bootstrap interval of the IQM), every learner side by "
+        "side on the same seeds and evaluation episodes:",
+        "",
+        "| preset | reward | " + " | ".join(names) + " |",
+        "|" + " --- |" * (2 + len(names)),
+    ]
+    for preset, by_learner in main.items():
+        for reward in REWARDS:
+            cells = []
+            for learner in learners:
+                values = by_learner[learner].final[reward]
+                low, high = bootstrap_ci(values)
+                cells.append(f"{iqm(values):.3f} [{float(low):.3f}, {float(high):.3f}]")
+            lines.append(f"| {preset} | {SHORT_NAMES[reward]} | " + " | ".join(cells) + " |")
     lines += [
         "",
         "The papers behind seed 000 report D beating G by up to 400 % with larger teams and "
         "restricted communication; this run's relative figures are in the claims table. Per "
-        "seed and per generation: `results/final_<preset>.csv`, `results/curves_<preset>.csv`.",
+        "seed and per curve point: `results/final_<preset>.csv`, `results/curves_<preset>.csv`.",
     ]
     return Section("Final system objective G", lines)
 

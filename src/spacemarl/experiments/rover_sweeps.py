@@ -8,9 +8,9 @@ performance at moderate radii and recovers a little at very small ones; P is fla
 Team-size sweep: G, P and D with more and more rovers on the same layout; the papers behind
 seed 000 report D's advantage over G growing with the number of rovers ("up to 400 %").
 
-Every point is one runner cell (:func:`spacemarl.experiments.cells.training_cell`); cells with
-the same spec share one key, so the full-observability cells of the main comparison are not
-trained twice.
+Every point is one runner cell of the pipeline (:func:`spacemarl.pipeline.cell.spec_cell`);
+cells with the same spec share one key, so the full-observability cells of the main comparison
+are not trained twice.
 """
 
 from __future__ import annotations
@@ -28,9 +28,9 @@ from spacemarl.analysis.report import format_ci, markdown_table, write_csv
 from spacemarl.analysis.stats import bootstrap_ci, iqm
 from spacemarl.credit.structures import SHORT_NAMES
 from spacemarl.envs.rover.presets import preset_settings
-from spacemarl.experiments.cells import training_cell
 from spacemarl.experiments.framework import Section
-from spacemarl.experiments.training import TrainSpec
+from spacemarl.pipeline.cell import spec_cell
+from spacemarl.pipeline.spec import RunSpec
 from spacemarl.runner import Cell
 
 RADIUS_REWARDS: tuple[str, ...] = ("global", "local", "difference", "difference_po")
@@ -40,17 +40,31 @@ QUANTITY = "final G on the fixed evaluation episodes"
 # above 0; "P is flat" holds when the interval of P(∞) − P(smallest) contains 0
 BEATS = Rule.above(0.0)
 FLAT = Rule.contains(0.0)
-SpecFor = Callable[[str, str, dict[str, Any]], TrainSpec]
+SpecFor = Callable[[str, str, dict[str, Any]], RunSpec]
+DEFAULT_LEARNER = "ccea"  # the sweeps' learner, and the one whose keys carry no suffix
 
 
-def cell_key(preset: str, reward: str, overrides: Mapping[str, Any]) -> str:
-    """``<preset>-<reward>[-rc=<r>][-n=<rovers>]``: one key per distinct training spec."""
+def cell_key(
+    preset: str, reward: str, overrides: Mapping[str, Any], learner: str = DEFAULT_LEARNER
+) -> str:
+    """``<preset>-<reward>[-rc=<r>][-n=<rovers>][-<learner>]``: one key per distinct spec.
+
+    CCEA's keys carry no learner suffix (they are the keys of every earlier run folder).
+    """
     key = f"{preset}-{reward}"
     if "communication_radius" in overrides:
         key += f"-rc={overrides['communication_radius']:g}"
     if "n_rovers" in overrides:
         key += f"-n={overrides['n_rovers']}"
+    if learner != DEFAULT_LEARNER:
+        key += f"-{learner}"
     return key
+
+
+def final_g(result: Mapping[str, Any]) -> np.ndarray:
+    """``(seeds,)`` final G of a pipeline cell's result: the greedy policy's mean system
+    objective on the fixed evaluation episodes (``evaluation.info.objective``)."""
+    return np.asarray(result["evaluation"]["info"]["objective"], np.float64)
 
 
 def team_overrides(preset: str, n_rovers: int) -> dict[str, Any]:
@@ -82,7 +96,7 @@ def sweep_cells(
     ]
     for preset, reward, overrides in points:
         key = cell_key(preset, reward, overrides)
-        cells.setdefault(key, training_cell(key, spec_for(preset, reward, overrides)))
+        cells.setdefault(key, spec_cell(key, spec_for(preset, reward, overrides)))
     return list(cells.values())
 
 
@@ -94,7 +108,7 @@ def _finals(
 ) -> dict[str, np.ndarray]:
     """reward -> ``(n_points, n_seeds)`` final G."""
     return {
-        reward: np.array([results[cell_key(preset, reward, o)]["final"] for o in overrides])
+        reward: np.array([final_g(results[cell_key(preset, reward, o)]) for o in overrides])
         for reward in rewards
     }
 
