@@ -345,6 +345,30 @@ def test_observation_modes() -> None:
     assert env.observation_spec(params).high == 1.0
 
 
+def test_observation_entities_are_the_peers() -> None:
+    # the hand-worked observations above, split into own (c, a, g) and one row per peer
+    for preset, want_rows in (
+        ("indirect-partial", [[[2]], [[7]]]),
+        ("indirect-full", [[[-1, 2, 1]], [[1, 7, 0]]]),
+    ):
+        env, _, _ = built(preset)
+        params = params_of(env)
+        layout = env.observation_entities(params)
+        assert layout is not None and layout.presence_index is None
+        assert layout.obs_dim == env.observation_spec(params).shape[0]
+        state = state_of(env, params, [5, 148], [3, 8], targets=(5, 148))
+        own, rows, present = layout.split(env.sense(state, params))
+        np.testing.assert_array_equal(own, [[1, 7, 0], [-1, 2, 1]])
+        np.testing.assert_array_equal(rows, want_rows)
+        assert np.asarray(present).all()
+    # three satellites, partial: each sees the other two in index order
+    env = EOSEnv(3, observation="partial", observe_target_details=True)
+    layout = env.observation_entities(env.default_params())
+    assert (layout.self_dim, layout.n_entities, layout.entity_dim) == (5, 2, 1)
+    for flat in (EOSEnv(2, observation="independent"), EOSEnv(1, observation="full")):
+        assert flat.observation_entities(flat.default_params()) is None
+
+
 def test_global_state_layout() -> None:
     env, _, _ = built("direct-3-heterogeneous")
     params = params_of(env)
@@ -564,11 +588,23 @@ def test_registered_and_make() -> None:
 
 
 # -- conformance -----------------------------------------------------------------------------------
-@pytest.mark.parametrize("preset", PRESETS)
-def test_check_env(preset: str) -> None:
-    # a short time limit keeps the harness quick; the cap is tested by hand above
-    env, params = make_eos(preset, max_steps=48)
-    check_env(env, params)
+# every preset runs through check_env in tests/envs/test_all_envs.py (from the registry); here
+# the shared fault model with every fault on: noisy observations stay inside the spec, also
+# where its upper bound (priority_high = 2.3 over normalised memory) is not a float32 number
+def test_check_env_with_faults() -> None:
+    env, params = make_eos(
+        "direct-3-heterogeneous",
+        max_steps=24,
+        segment_length=20,
+        normalised=True,
+        dead_at_start_prob=0.2,
+        failure_prob=0.5,
+        sensor_dropout=0.2,
+        observation_noise=1.5,
+        priority_high=2.3,
+    )
+    assert env.observation_spec(params).high == pytest.approx(2.3)
+    check_env(env, params, batch=2)
 
 
 def masked_adapter(env: EOSEnv, params: EOSParams, render_mode: str | None = None) -> Any:

@@ -506,6 +506,12 @@ CHECK_CASES = [
 ]
 
 
+def test_observation_is_flat():
+    # sector densities are sums over rovers and POIs, not one row per entity
+    env, params = make_rover("paper-fig4")
+    assert env.observation_entities(params) is None
+
+
 def test_check_cases_cover_every_preset_and_structure():
     from spacemarl.envs.rover import PRESETS
 

@@ -28,8 +28,9 @@ import numpy as np
 from flax import struct
 
 from spacemarl.core.env import MultiAgentEnv
+from spacemarl.core.faults import FaultParams, corrupt_readings, still_alive
 from spacemarl.core.params import check_choice, check_int, param, validate_fields
-from spacemarl.core.spaces import Box, Discrete
+from spacemarl.core.spaces import Box, Discrete, ObservationEntities
 from spacemarl.core.types import TimeStep
 from spacemarl.envs.eos.generator import (
     ALL_SENSORS,
@@ -54,12 +55,15 @@ MAX_STEPS_SLACK = 4
 
 
 @struct.dataclass
-class EOSParams:
+class EOSParams(FaultParams):
     """Numeric parameters of the EOS constellation (every field vmappable).
 
     ``gs_segment``, ``gs_offset`` and ``satellite_sensors`` default to values that depend on the
     environment (the middle segment, the segment's centre, every sensor); build parameters with
-    :meth:`EOSEnv.make_params`, which fills them in and validates everything.
+    :meth:`EOSEnv.make_params`, which fills them in and validates everything. The fault fields
+    (``dead_at_start_prob``, ``failure_prob``, ``sensor_dropout``, ``observation_noise``) come
+    from the shared :class:`~spacemarl.core.faults.FaultParams`; a noisy observation is clipped
+    to the observation spec's range.
     """
 
     memory_capacity: int = param(10, "M0: memory of each satellite, in memory units", low=1)
@@ -111,18 +115,6 @@ class EOSParams:
     )
     cloud_prob: float = param(
         0.0, "weather occlusion: probability a satellite's capture is blocked", low=0.0, high=1.0
-    )
-    sensor_dropout: float = param(
-        0.0, "probability each observation entry is replaced by 0", low=0.0, high=1.0
-    )
-    observation_noise: float = param(
-        0.0, "std of Gaussian noise on each observation entry (clipped to the spec)", low=0.0
-    )
-    dead_at_start_prob: float = param(
-        0.0, "probability a satellite is dead from the start", low=0.0, high=1.0
-    )
-    failure_prob: float = param(
-        0.0, "probability a satellite fails at a random step", low=0.0, high=1.0
     )
 
 
@@ -385,9 +377,28 @@ class EOSEnv(MultiAgentEnv[EOSState, EOSParams]):
         c is −1 inside the GS window, the target's memory cost where a target this satellite
         can sense lies, else 0; a is free memory (÷ M0 when normalised); g the in-window flag.
         """
-        memory = 1.0 if self.normalised else float(params.memory_capacity)
-        high = max(memory, float(params.image_cost_max), float(params.priority_high), 1.0)
-        return Box(-1.0, high, (self.obs_dim(),))
+        return Box(-1.0, float(self.observation_high(params)), (self.obs_dim(),))
+
+    def observation_high(self, params: EOSParams) -> Array:
+        """``()`` the largest observation entry: free memory (1 normalised), the largest image
+        cost or the highest priority, at least 1."""
+        memory = 1.0 if self.normalised else params.memory_capacity
+        return jnp.maximum(
+            jnp.maximum(memory, params.image_cost_max), jnp.maximum(params.priority_high, 1.0)
+        )
+
+    def observation_entities(self, params: EOSParams) -> ObservationEntities | None:
+        """``partial`` and ``full`` observations as entities: after the satellite's own
+        ``own_dim`` features, one row per peer (the other satellites in index order) holding
+        its free memory a (``partial``) or its (c, a, g) (``full``). There is no presence flag:
+        a failed peer's readings still appear. ``None`` (flat) for ``independent`` observations
+        and a single satellite."""
+        del params
+        peers = self.num_agents - 1
+        if self.observation == "independent" or peers == 0:
+            return None
+        width = 1 if self.observation == "partial" else 3
+        return ObservationEntities(self_dim=self.own_dim, n_entities=peers, entity_dim=width)
 
     def action_spec(self, params: EOSParams) -> Discrete:
         """``Discrete(5)``: capture, downlink, transfer-left, transfer-right, noop."""
@@ -468,7 +479,7 @@ class EOSEnv(MultiAgentEnv[EOSState, EOSParams]):
         k_cloud, k_down, k_fill, k_attr, k_obs = jax.random.split(key, 5)
         n = self.num_agents
         t = state.time + 1
-        alive = state.alive & (t < state.fail_step)
+        alive = still_alive(state.alive, state.fail_step, t)
         actions = jnp.asarray(actions, jnp.int32).reshape(n)
         allowed = jnp.asarray(self.mask)[jnp.arange(n), jnp.clip(actions, 0, len(ACTIONS) - 1)]
         act = jnp.where(allowed & alive & (actions >= 0) & (actions < len(ACTIONS)), actions, NOOP)
@@ -641,20 +652,11 @@ class EOSEnv(MultiAgentEnv[EOSState, EOSParams]):
         return jnp.concatenate(parts, axis=-1).astype(jnp.float32)
 
     def _observe(self, key: Array, state: EOSState, params: EOSParams) -> Array:
-        reading = self.sense(state, params)
-
-        key_drop, key_noise = jax.random.split(key)
-        keep = jax.random.uniform(key_drop, reading.shape) >= params.sensor_dropout
-        noise = params.observation_noise * jax.random.normal(key_noise, reading.shape)
-        memory = 1.0 if self.normalised else params.memory_capacity
-        high = jnp.maximum(
-            jnp.maximum(memory, params.image_cost_max), jnp.maximum(params.priority_high, 1.0)
-        )
-        # with both faults off the reading passes through unchanged (no rounding by + 0·noise)
-        faulty = (params.sensor_dropout > 0) | (params.observation_noise > 0)
-        noisy = jnp.clip(jnp.where(keep, reading + noise, 0.0), -1.0, high)
-        reading = jnp.where(faulty, noisy, reading)
-        return jnp.where(state.alive[:, None], reading, 0.0).astype(jnp.float32)
+        """Observations ``(N, obs_dim)``: the readings through the fault model, a noisy entry
+        clipped to the observation spec's range (a satellite that is not alive observes
+        zeros)."""
+        high = self.observation_high(params)
+        return corrupt_readings(key, self.sense(state, params), state.alive, params, -1.0, high)
 
     def _metrics(self, state: EOSState, starved: Array) -> EOSMetrics:
         return EOSMetrics(

@@ -12,6 +12,8 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
+from spacemarl.core.faults import sample_faults
+
 Array = jax.Array
 
 NEVER = jnp.iinfo(jnp.int32).max  # expiry step of a target that never expires
@@ -124,16 +126,17 @@ def sample_start(
 
     Satellite ``i`` starts at position 0 of segment ``i`` (both layouts), with empty memory. Each
     segment gets a target count uniform in its coverage range, placed uniformly on the cells
-    outside the ground-station window. A satellite is dead from the start with probability
-    ``dead_at_start_prob`` and otherwise fails at a uniform step in ``1..max_steps`` with
-    probability ``failure_prob``.
+    outside the ground-station window. The satellites' faults (dead from the start, failure at a
+    uniform step in ``1..max_steps``) come from :func:`spacemarl.core.faults.sample_faults`.
 
     Returns:
         A dict of the state's fields: ``position (N,) int32``, ``stored (N,) int32``,
         ``targets (C,) bool``, ``target_cost``/``target_sensor``/``target_expiry (C,) int32``,
         ``target_priority (C,) float32``, ``alive (N,) bool``, ``fail_step (N,) int32``.
     """
-    k_count, k_place, k_attr, k_dead, k_fail, k_when = jax.random.split(key, 6)
+    # slots 4 and 5 fed the fault draws before they moved to core.faults (which splits its own
+    # key); they stay so that every other draw keeps its key
+    k_count, k_place, k_attr, k_faults, _, _ = jax.random.split(key, 6)
     shape = (n_segments, segment_length)
     eligible = ~station_cells(params, n_segments, segment_length).reshape(shape)
     low, high = coverage_counts(params, eligible, segment_length)
@@ -144,9 +147,7 @@ def sample_start(
     cost, priority, sensor, expiry = draw_attributes(
         k_attr, params, n_segments * segment_length, jnp.int32(0)
     )
-    alive = jax.random.uniform(k_dead, (n_satellites,)) >= params.dead_at_start_prob
-    fails = jax.random.uniform(k_fail, (n_satellites,)) < params.failure_prob
-    when = jax.random.randint(k_when, (n_satellites,), 1, max_steps + 1)
+    faults = sample_faults(k_faults, params, n_satellites, max_steps)
     return {
         "position": (jnp.arange(n_satellites) * segment_length).astype(jnp.int32),
         "stored": jnp.zeros((n_satellites,), jnp.int32),
@@ -155,6 +156,6 @@ def sample_start(
         "target_priority": priority,
         "target_sensor": sensor,
         "target_expiry": expiry,
-        "alive": alive,
-        "fail_step": jnp.where(fails, when, max_steps + 1).astype(jnp.int32),
+        "alive": faults.alive,
+        "fail_step": faults.fail_step,
     }

@@ -19,6 +19,7 @@ import numpy as np
 from flax import struct
 
 from spacemarl.core.env import MultiAgentEnv
+from spacemarl.core.faults import FaultParams, corrupt_readings, still_alive
 from spacemarl.core.params import check_choice, check_int, param, validate_fields
 from spacemarl.core.spaces import Box
 from spacemarl.core.types import TimeStep
@@ -43,8 +44,13 @@ INF = math.inf
 
 
 @struct.dataclass
-class RoverParams:
-    """Numeric parameters of the rover domain (every field vmappable)."""
+class RoverParams(FaultParams):
+    """Numeric parameters of the rover domain (every field vmappable).
+
+    The fault fields (``dead_at_start_prob``, ``failure_prob``, ``sensor_dropout``,
+    ``observation_noise``) come from the shared :class:`~spacemarl.core.faults.FaultParams`; a
+    noisy reading is clipped at 0 (densities are non-negative).
+    """
 
     world_width: float = param(40.0, "width of the world (x extent)", low=0.0, low_open=True)
     world_height: float = param(40.0, "height of the world (y extent)", low=0.0, low_open=True)
@@ -66,18 +72,6 @@ class RoverParams:
     poi_values: Any = param(np.zeros((0,), np.float32), "(n_pois,) fixed POI values", low=0.0)
     poi_value_low: float = param(1.0, "lowest POI value of a random layout", low=0.0)
     poi_value_high: float = param(10.0, "highest POI value of a random layout", low=0.0)
-    dead_at_start_prob: float = param(
-        0.0, "probability a rover is dead from the start", low=0.0, high=1.0
-    )
-    failure_prob: float = param(
-        0.0, "probability a rover fails at a random step", low=0.0, high=1.0
-    )
-    sensor_dropout: float = param(
-        0.0, "probability each sensor reading is replaced by 0", low=0.0, high=1.0
-    )
-    observation_noise: float = param(
-        0.0, "std of Gaussian noise on each reading (clipped at 0)", low=0.0
-    )
 
 
 @struct.dataclass
@@ -272,7 +266,7 @@ class RoverEnv(MultiAgentEnv[RoverState, RoverParams]):
     ) -> tuple[RoverState, TimeStep]:
         """Move, score the new positions against every counterfactual, then sense."""
         t = state.time + 1
-        alive = state.alive & (t < state.fail_step)
+        alive = still_alive(state.alive, state.fail_step, t)
         positions, headings = self.move(state.positions, state.headings, actions, alive, params)
         moved = dataclasses.replace(
             state, positions=positions, headings=headings, alive=alive, time=t
@@ -415,18 +409,9 @@ class RoverEnv(MultiAgentEnv[RoverState, RoverParams]):
         return jnp.where(at_origin[..., None], 0.0, one_hot)
 
     def _observe(self, key: Array, state: RoverState, params: RoverParams) -> Array:
-        reading = self.sense(state, params)
-
-        def corrupt(reading: Array) -> Array:
-            key_drop, key_noise = jax.random.split(key)
-            keep = jax.random.uniform(key_drop, reading.shape) >= params.sensor_dropout
-            noise = params.observation_noise * jax.random.normal(key_noise, reading.shape)
-            return jnp.maximum(jnp.where(keep, reading + noise, 0.0), 0.0)
-
-        # draw the fault noise only when a fault is on (identical readings otherwise)
-        noisy = (params.sensor_dropout > 0) | (params.observation_noise > 0)
-        reading = jax.lax.cond(noisy, corrupt, lambda r: r, reading)
-        return jnp.where(state.alive[:, None], reading, 0.0).astype(jnp.float32)
+        """Observations ``(N, 2 · n_sectors)``: the sensed densities through the fault model
+        (a noisy density is clipped at 0; a rover that is not alive observes zeros)."""
+        return corrupt_readings(key, self.sense(state, params), state.alive, params, 0.0, INF)
 
     # -- central critic input --------------------------------------------------------------
     def global_state(self, state: RoverState, params: RoverParams) -> Array:
