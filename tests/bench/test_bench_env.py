@@ -10,6 +10,7 @@ import pytest
 
 from spacemarl.bench import common
 from spacemarl.bench import env as bench
+from spacemarl.cli.main import main as spacemarl_main
 
 ROW_KEYS = {
     "batch",
@@ -123,3 +124,12 @@ def test_cli_parsing() -> None:
         "r": math.inf,
         "a": [1.0, -math.inf],
     }
+
+
+def test_command_line(tmp_path) -> None:
+    args = ["bench", "env", "corridor-v0", "--batches", "1,3", "--steps", "2", "--repeats", "1"]
+    assert spacemarl_main([*args, "--in-process", "--results", str(tmp_path)]) == 0
+    saved = json.loads(next(tmp_path.glob("bench_corridor-v0_*.json")).read_text())
+    assert saved["kind"] == bench.RESULT_KIND and saved["fresh_process"] is False
+    assert [row["batch"] for row in saved["results"]] == [1, 3]
+    assert spacemarl_main(["bench", "env", "no-such-v0", "--no-save", "--in-process"]) == 2
