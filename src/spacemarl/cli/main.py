@@ -1,41 +1,38 @@
-"""The ``spacemarl`` command: envs, train, eval, render, reproduce, bench."""
+"""The ``spacemarl`` command: envs, train, eval, render, reproduce, study, bench.
+
+``train``, ``eval``, ``render`` and ``study`` work for every registered learner and
+environment through the pipeline (:mod:`spacemarl.pipeline`): ``spacemarl train --algo NAME``
+offers that learner's config fields (``spacemarl train --algo NAME --help`` lists them), and
+environment settings are given with ``--set NAME=VALUE`` (``--reward R`` is ``--set reward=R``),
+checked by the chosen environment.
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
 import sys
-import time
-from dataclasses import dataclass
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import jax
 import numpy as np
 
-from spacemarl.cli.options import add_config_arguments, config_from_args
-from spacemarl.core.params import param, validate_fields
+from spacemarl.cli.options import add_config_arguments, given_fields, option_name
 
-
-@dataclass(frozen=True)
-class TrainOptions:
-    """What to train and where to write it."""
-
-    env: str = param("rover-v0", "registered environment id")
-    preset: str = param("paper-fig4", "named scenario of the environment")
-    reward: str = param(
-        "difference",
-        "reward structure",
-        choices=("global", "local", "difference", "difference_po", "dpp"),
-    )
-    seeds: int = param(4, "seeds trained at once (vmapped)", low=1)
-    generations: int = param(200, "CCEA generations", low=1)
-    chunk: int = param(25, "generations per jitted call (progress, metrics)", low=1)
-    seed: int = param(0, "base seed", low=0)
-    out: str = param("runs/train", "output folder (a timestamped run folder is made inside)")
-
-    def __post_init__(self) -> None:
-        validate_fields(self)
+# options of ``train`` outside RunSpec; a learner field with one of these names (or a RunSpec
+# field's) is offered as ``--<algo>-<field>`` instead
+TRAIN_EXTRA_OPTIONS = (
+    "out",
+    "name",
+    "set",
+    "reward",
+    "checkpoint_every",
+    "resume",
+    "max_chunks",
+    "no_progress",
+)
+RUN_OPTION_NAMES = {"env_id": "--env", "algo": "--algo"}
 
 
 def _cmd_envs(args: argparse.Namespace) -> int:
@@ -45,46 +42,9 @@ def _cmd_envs(args: argparse.Namespace) -> int:
         presets = ", ".join(
             p + (" (default)" if p == entry.default_preset else "") for p in entry.presets
         )
-        print(f"{entry.env_id:<14} {entry.description}\n{'':<14} presets: {presets}")
-    return 0
-
-
-def _cmd_train(args: argparse.Namespace) -> int:
-    from spacemarl.algos.ccea import CCEAConfig
-    from spacemarl.experiments.training import TrainSpec, evaluate_teams, save_policies, train
-
-    options = config_from_args(args, TrainOptions)
-    config = config_from_args(args, CCEAConfig)
-    spec = TrainSpec(
-        env_id=options.env,
-        preset=options.preset,
-        overrides={**parse_settings(args.set), "reward": options.reward},
-        config=config,
-        seeds=options.seeds,
-        generations=options.generations,
-        chunk=options.chunk,
-        seed=options.seed,
-    )
-    if args.resume:
-        run_dir = Path(args.resume)
-        if not (run_dir / "checkpoints").is_dir():
-            raise FileNotFoundError(f"--resume {run_dir}: no checkpoints/ folder there")
-    else:
-        run_dir = Path(options.out) / time.strftime("%Y%m%d-%H%M%S")
-    result = train(
-        spec,
-        progress=not args.no_progress,
-        checkpoint_dir=run_dir / "checkpoints",
-        checkpoint_every=args.checkpoint_every,
-        resume=bool(args.resume),
-    )
-    save_policies(run_dir, options.reward, result)
-    finals = evaluate_teams(result.algo, result.params, result.champion_teams())
-    curve = np.asarray(result.metrics.champion_objective)
-    metrics = {"final_G": finals.tolist(), "champion_G_per_generation": curve.tolist()}
-    (run_dir / "metrics.json").write_text(json.dumps(metrics))
-    print(f"run folder: {run_dir}")
-    print(f"final G per seed: {np.round(finals, 3).tolist()} (mean {finals.mean():.3f})")
+        hooks = [name for name in ("heuristic", "renderer") if getattr(entry, name) is not None]
+        extra = f"; registers {' and '.join(hooks)}" if hooks else ""
+        print(f"{entry.env_id:<14} {entry.description}\n{'':<14} presets: {presets}{extra}")
     return 0
 
 
@@ -102,97 +62,165 @@ def parse_settings(items: list[str] | None) -> dict[str, Any]:
     return settings
 
 
-def _cmd_eval(args: argparse.Namespace) -> int:
-    from spacemarl.experiments.training import evaluate_teams, find_policies, load_policies
+def _learner_options(algo: str) -> tuple[type, dict[str, str]]:
+    """The config class of ``algo`` and the option names of its fields that would clash."""
+    import dataclasses
 
-    for path in find_policies(args.run_dir):
-        loaded = load_policies(path)
-        finals = evaluate_teams(loaded.algo, loaded.params, loaded.teams)
+    from spacemarl.algos.api import algorithm_spec
+    from spacemarl.pipeline import RunSpec
+
+    cls = algorithm_spec(algo).cls.config_class
+    taken = {f.name for f in dataclasses.fields(RunSpec)} | set(TRAIN_EXTRA_OPTIONS)
+    clashes = {
+        f.name: f"--{algo}-{f.name.replace('_', '-')}"
+        for f in dataclasses.fields(cls)
+        if f.name in taken
+    }
+    return cls, clashes
+
+
+def train_spec_from_args(args: argparse.Namespace, base: Any | None = None) -> Any:
+    """The :class:`~spacemarl.pipeline.RunSpec` of ``spacemarl train``'s options.
+
+    Args:
+        args: the parsed options (only the options given are set).
+        base: the spec of the run being resumed: what the options do not set comes from it.
+    """
+    from spacemarl.pipeline import RunSpec
+
+    run_fields = given_fields(args, RunSpec)
+    algo = run_fields.get("algo", base.algo if base is not None else RunSpec.algo)
+    cls, _ = _learner_options(algo)
+    kept = base.config if base is not None and base.algo == algo else {}
+    config = {**kept, **given_fields(args, cls, "config.")}
+    overrides = {**(base.overrides if base is not None else {}), **parse_settings(args.set)}
+    if args.reward is not None:
+        overrides["reward"] = args.reward
+    if base is None:
+        return RunSpec(**run_fields, config=config, overrides=overrides)
+    return base.replace(**run_fields, config=config, overrides=overrides)
+
+
+def _print_evaluation(label: str, summary: dict[str, Any]) -> None:
+    mode = "greedy" if summary["deterministic"] else "stochastic"
+    print(f"{label}: {mode}, {summary['episodes']} evaluation episodes per seed")
+    rows = [("return", summary["return"]), ("length", summary["length"])]
+    rows += [(name, values) for name, values in summary["info"].items()]
+    rows.append(("forbidden", summary["forbidden_actions"]))
+    for name, values in rows:
+        per_seed = np.round(np.asarray(values, dtype=np.float64), 3).tolist()
+        print(f"  {name:<20} per seed {per_seed}  mean {np.mean(values):.3f}")
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    from spacemarl.analysis.report import new_run_dir
+    from spacemarl.pipeline import load_policies, read_spec, save_policies, train
+    from spacemarl.pipeline.policies import check_policy_name
+    from spacemarl.storage import write_json_atomic
+
+    if args.resume:
+        run_dir = Path(args.resume)
+        spec = train_spec_from_args(args, read_spec(run_dir))
+    else:
+        spec = train_spec_from_args(args)
+        run_dir = new_run_dir(args.out, "")  # <out>/<timestamp>[-n]: never an earlier run's
+    name = check_policy_name(args.name or spec.algo)
+    print(f"run folder: {run_dir}", flush=True)
+    result = train(
+        spec,
+        run_dir,
+        progress=not args.no_progress,
+        resume=bool(args.resume),
+        checkpoint_every=args.checkpoint_every,
+        max_chunks=args.max_chunks,
+    )
+    if result.done < spec.updates:
         print(
-            f"{loaded.name:<14} G per seed {np.round(finals, 3).tolist()}  "
-            f"mean {finals.mean():.3f}  best {finals.max():.3f}"
+            f"stopped after {result.done} of {spec.updates} updates (--max-chunks); continue "
+            f"with: spacemarl train --resume {run_dir}"
         )
+        return 0
+    saved = save_policies(run_dir, name, spec, result.policies())
+    # evaluated through the saved file: what eval and render will load
+    summary = load_policies(saved).evaluate().summary()
+    write_json_atomic(run_dir / "evaluation.json", {"policy": name, "greedy": summary})
+    _print_evaluation(f"{name} ({spec.label()})", summary)
+    return 0
+
+
+def _selected_policies(run_dir: Path, wanted: str | None) -> list[Path]:
+    from spacemarl.pipeline import find_policies
+
+    paths = find_policies(run_dir)
+    if wanted is None:
+        return paths
+    chosen = [p for p in paths if p.stem == wanted]
+    if not chosen:
+        raise ValueError(f"no policy named {wanted!r} in {run_dir}; have {[p.stem for p in paths]}")
+    return chosen
+
+
+def _cmd_eval(args: argparse.Namespace) -> int:
+    from spacemarl.pipeline import load_policies
+
+    protocol = {"episodes": args.episodes, "eval_seed": args.eval_seed}
+    for path in _selected_policies(Path(args.run_dir), args.policy):
+        loaded = load_policies(path)
+        summary = loaded.evaluate(deterministic=not args.stochastic, **protocol).summary()
+        _print_evaluation(f"{loaded.name} ({loaded.spec.label()})", summary)
     return 0
 
 
 def _cmd_render(args: argparse.Namespace) -> int:
+    import jax
+
+    import spacemarl.envs  # noqa: F401  (registers the environments)
+    from spacemarl.core.registry import spec as env_entry
+    from spacemarl.pipeline.render import frames, scripted_episode
     from spacemarl.style import save_gif
 
     target = Path(args.target)
     if target.is_dir():
-        from spacemarl.experiments.training import (
-            evaluate_teams,
-            find_policies,
-            load_policies,
-            record_team,
-        )
+        from spacemarl.pipeline import default_score, load_policies, record_policy_episode
+        from spacemarl.pipeline.policies import best_seed
 
-        paths = find_policies(target)
-        wanted = args.policy or "best"
-        if wanted != "best":
-            paths = [p for p in paths if p.stem == wanted]
-            if not paths:
-                names = [p.stem for p in find_policies(target)]
-                raise ValueError(f"render: no policy named {wanted!r} in {target}; have {names}")
-        # the best seed of the best policy file, by G on the fixed evaluation episodes
+        if args.policy in ("heuristic", "random"):
+            raise ValueError(
+                f"render: --policy {args.policy} is for an environment id; for a run folder "
+                "give a policy name (default: the best one)"
+            )
         candidates = []
-        for path in paths:
+        for path in _selected_policies(target, args.policy):
             loaded = load_policies(path)
-            finals = evaluate_teams(loaded.algo, loaded.params, loaded.teams)
-            candidates.append((float(finals.max()), int(np.argmax(finals)), loaded))
-        _, best, loaded = max(candidates, key=lambda c: c[0])
-        states = record_team(loaded.algo, loaded.params, loaded.teams[best], seed=args.seed)
-        frames = [_frame(loaded.env, loaded.params, states, t) for t in range(len(states))]
+            evaluation = loaded.evaluate()
+            # the best seed by the system objective (or the return) on the evaluation episodes
+            summary = evaluation.summary()
+            candidates.append((loaded, evaluation.score(default_score(summary))))
+        index, seed = best_seed(candidates)
+        loaded = candidates[index][0]
+        states = record_policy_episode(loaded, seed, episode=args.seed)
+        if args.steps is not None:
+            states = states[: args.steps + 1]
+        entry = env_entry(loaded.spec.env_id)
         out = args.out or str(target / "figures" / f"{loaded.name}.gif")
-        print(save_gif(frames, out))
+        print(save_gif(frames(entry, loaded.env, loaded.params, states), out))
         return 0
-    from spacemarl.core.registry import make
+    from spacemarl.core.registry import make, registered
 
-    env, params = make(args.target, args.preset)
-    states = _scripted_episode(env, params, args.policy or "heuristic", args.seed, args.steps)
-    frames = [_frame(env, params, states, t) for t in range(len(states))]
-    print(save_gif(frames, args.out or f"{env.name}_{args.policy or 'heuristic'}.gif"))
-    return 0
-
-
-def _frame(env: Any, params: Any, states: list[Any], t: int) -> np.ndarray:
-    from spacemarl.envs.rover.render import render_frame
-
-    if env.name == "rover":
-        return render_frame(env, params, states[: t + 1])
-    return np.asarray(env.render(states[t], params))
-
-
-def _scripted_episode(
-    env: Any, params: Any, policy: str, seed: int, steps: int | None = None
-) -> list[Any]:
-    import importlib
-
-    # each environment package keeps heuristic_policy(env, state, params), random_policy(env, key)
-    package = type(env).__module__.rpartition(".")[0]
-    policies = importlib.import_module(f"{package}.heuristics")
-    heuristic_policy, random_policy = policies.heuristic_policy, policies.random_policy
-
-    if policy not in ("heuristic", "random"):
-        raise SystemExit(
-            f"render: --policy must be heuristic or random for an environment id, got {policy!r}"
+    if args.target not in [e.env_id for e in registered()]:
+        raise ValueError(
+            f"render: {args.target!r} is neither a run folder nor a registered environment id "
+            f"({', '.join(e.env_id for e in registered())})"
         )
-    key = jax.random.PRNGKey(seed)
-    state, _ = env.reset(key, params)
-    step = jax.jit(env.step_env)
-    act = jax.jit(
-        lambda s, k: (
-            heuristic_policy(env, s, params) if policy == "heuristic" else random_policy(env, k)
-        )
+    env, params = make(args.target, args.preset, **parse_settings(args.set))
+    policy = args.policy or "heuristic"
+    entry = env_entry(args.target)
+    states = scripted_episode(
+        entry, env, params, policy, jax.random.PRNGKey(args.seed), steps=args.steps
     )
-    states = [state]
-    for _ in range(env.max_steps if steps is None else min(steps, env.max_steps)):
-        key, k_act, k_step = jax.random.split(key, 3)
-        state, ts = step(k_step, state, act(state, k_act), params)
-        states.append(state)
-        if bool(ts.terminated | ts.truncated):  # an episode that ends early (e.g. eos-v0)
-            break
-    return states
+    out = args.out or f"{args.target}_{policy}.gif"
+    print(save_gif(frames(entry, env, params, states), out))
+    return 0
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
@@ -264,7 +292,7 @@ def _cmd_study(args: argparse.Namespace) -> int:
     print(f"report: {outcome.run_dir / 'report.md'}")
     for row in outcome.summary:
         print(
-            f"  {row['cell']:<40} G IQM {row['iqm']:.3f} "
+            f"  {row['cell']:<40} {outcome.score} IQM {row['iqm']:.3f} "
             f"[{row['ci_low']:.3f}, {row['ci_high']:.3f}] over {row['n']} seeds"
         )
     return 0
@@ -276,63 +304,182 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return run_bench(args)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of the ``spacemarl`` command."""
-    from spacemarl.algos.ccea import CCEAConfig
+def _add_train_parser(sub: Any, algo: str) -> None:
+    """``spacemarl train``: the run's options, then the chosen learner's config fields."""
+    from spacemarl.algos.api import algorithm_spec, registered_algorithms
+    from spacemarl.pipeline import RunSpec
 
-    parser = argparse.ArgumentParser(prog="spacemarl", description=__doc__)
-    sub = parser.add_subparsers(dest="command", required=True)
-
-    sub.add_parser("envs", help="list registered environments and presets").set_defaults(
-        func=_cmd_envs
+    learners = ", ".join(registered_algorithms())
+    p_train = sub.add_parser(
+        "train",
+        help="train any registered learner on any registered environment (seeds vmapped)",
+        description=f"Train a learner ({learners}) on an environment, every seed vmapped in one "
+        "jitted run, checkpointed every chunk; saves the policies and evaluates them. "
+        f"Learner fields below are {algo}'s; `spacemarl train --algo NAME --help` shows "
+        "another learner's.",
     )
-
-    p_train = sub.add_parser("train", help="train CCEA teams (seeds vmapped)")
-    add_config_arguments(p_train, TrainOptions)
-    add_config_arguments(p_train, CCEAConfig)
-    p_train.add_argument(
+    add_config_arguments(
+        p_train,
+        RunSpec,
+        title="run",
+        description=f"what to train, for how long, how to log and evaluate (--algo: {learners})",
+        names=RUN_OPTION_NAMES,
+    )
+    cls, clashes = _learner_options(algo)
+    add_config_arguments(
+        p_train,
+        cls,
+        dest_prefix="config.",
+        title=f"{algo} ({cls.__name__})",
+        description=algorithm_spec(algo).summary
+        + (f"; {', '.join(clashes.values())} are its own" if clashes else ""),
+        names=clashes,
+    )
+    env_group = p_train.add_argument_group(
+        "environment settings", "checked by the chosen environment (its messages list them)"
+    )
+    env_group.add_argument(
         "--set",
         action="append",
         metavar="NAME=VALUE",
         help="an environment setting (constructor argument or parameter field), repeatable, "
         "e.g. --set communication_radius=10 --set max_steps=30",
     )
-    p_train.add_argument(
+    env_group.add_argument(
+        "--reward",
+        default=None,
+        metavar="NAME",
+        help="the environment's reward setting, i.e. --set reward=NAME (default: the preset's)",
+    )
+    out = p_train.add_argument_group("output")
+    out.add_argument(
+        option_name("out"),
+        default="runs/train",
+        help="output root; a timestamped run folder is made inside (default: runs/train)",
+    )
+    out.add_argument(
+        "--name", default=None, help="name of the saved policies (default: the learner's name)"
+    )
+    out.add_argument(
         "--checkpoint-every",
         type=int,
         default=1,
         help="write the whole training state every N chunks (default: 1)",
     )
-    p_train.add_argument(
+    out.add_argument(
         "--resume",
         default=None,
         metavar="RUN_DIR",
-        help="continue the run in RUN_DIR from its checkpoint (same options as the first call)",
+        help="continue the run in RUN_DIR from its checkpoint; options left out come from "
+        "RUN_DIR/spec.json, options given must agree with it",
     )
-    p_train.add_argument("--no-progress", action="store_true", help="no progress bar")
+    out.add_argument(
+        "--max-chunks",
+        type=int,
+        default=None,
+        metavar="N",
+        help="stop after N chunks (checkpointed); continue later with --resume RUN_DIR",
+    )
+    out.add_argument("--no-progress", action="store_true", help="no progress bar")
     p_train.set_defaults(func=_cmd_train)
 
-    p_eval = sub.add_parser("eval", help="evaluate the policies saved in a run folder")
+
+def _add_eval_render_parsers(sub: Any) -> None:
+    p_eval = sub.add_parser(
+        "eval", help="evaluate the policies saved in a run folder (any learner)"
+    )
     p_eval.add_argument("run_dir", help="a run folder holding policies/*.json")
+    p_eval.add_argument("--policy", default=None, help="only this policy name (default: all)")
+    p_eval.add_argument(
+        "--stochastic",
+        action="store_true",
+        help="the learner's stochastic policy (default: greedy)",
+    )
+    p_eval.add_argument(
+        "--episodes", type=int, default=None, help="evaluation episodes (default: the run's)"
+    )
+    p_eval.add_argument(
+        "--eval-seed", type=int, default=None, help="evaluation-key seed (default: the run's)"
+    )
     p_eval.set_defaults(func=_cmd_eval)
 
     p_render = sub.add_parser("render", help="render an episode to GIF (ENV id or RUN folder)")
     p_render.add_argument("target", help="environment id (e.g. rover-v0) or a run folder")
     p_render.add_argument(
-        "--preset", default=None, help="preset of the environment (default: its default)"
+        "--preset", default=None, help="environment id only: its preset (default: its default)"
+    )
+    p_render.add_argument(
+        "--set",
+        action="append",
+        metavar="NAME=VALUE",
+        help="environment id only: an environment setting, repeatable",
     )
     p_render.add_argument(
         "--policy",
         default=None,
         help="heuristic | random for an environment id (default heuristic); for a run folder "
-        "a policy name such as paper-fig4-difference (default: the best one)",
+        "a policy name (default: the best seed of the best policy)",
     )
     p_render.add_argument("--out", default=None, help="output GIF path")
-    p_render.add_argument("--seed", type=int, default=0, help="episode seed (default: 0)")
+    p_render.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        help="episode: the key seed for an environment id, the evaluation episode for a run "
+        "folder (default: 0)",
+    )
     p_render.add_argument(
         "--steps", type=int, default=None, help="at most this many steps (default: the episode)"
     )
     p_render.set_defaults(func=_cmd_render)
+
+
+def _default_learner() -> str:
+    """``RunSpec``'s default learner (the first registered one where it is missing)."""
+    from spacemarl.algos.api import registered_algorithms
+    from spacemarl.pipeline import RunSpec
+
+    default = str(RunSpec.algo)
+    return default if default in registered_algorithms() else registered_algorithms()[0]
+
+
+def _chosen_learner(argv: Sequence[str]) -> str:
+    """The learner whose fields ``spacemarl train`` offers: ``--algo``, else the one of the run
+    being resumed (``--resume RUN_DIR``), else the default."""
+    from spacemarl.algos.api import registered_algorithms
+
+    if not argv or argv[0] != "train":
+        return _default_learner()
+    pre = argparse.ArgumentParser(add_help=False)
+    pre.add_argument("--algo", default=None)
+    pre.add_argument("--resume", default=None)
+    known, _ = pre.parse_known_args(list(argv[1:]))
+    algo = known.algo
+    if algo is None and known.resume is not None:
+        stored = Path(known.resume) / "spec.json"
+        if stored.is_file():
+            algo = json.loads(stored.read_text()).get("algo")
+    algo = algo or _default_learner()
+    if algo not in registered_algorithms():
+        raise ValueError(
+            f"--algo {algo!r} is not a registered learner; expected one of "
+            f"{registered_algorithms()}"
+        )
+    return str(algo)
+
+
+def build_parser(algo: str | None = None) -> argparse.ArgumentParser:
+    """The argument parser of the ``spacemarl`` command (``train`` offers ``algo``'s fields)."""
+    parser = argparse.ArgumentParser(
+        prog="spacemarl", description=(__doc__ or "").strip().splitlines()[0]
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    sub.add_parser("envs", help="list registered environments and presets").set_defaults(
+        func=_cmd_envs
+    )
+    _add_train_parser(sub, algo or _default_learner())
+    _add_eval_render_parsers(sub)
 
     p_rep = sub.add_parser("reproduce", help="run a reproduction and write its report folder")
     p_rep.add_argument("name", help="reproduction name, e.g. rover-rewards")
@@ -398,11 +545,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``spacemarl`` command."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    arguments = sys.argv[1:] if argv is None else list(argv)
+    try:
+        algo = _chosen_learner(arguments)
+    except ValueError as err:
+        print(f"spacemarl train: error: {err}", file=sys.stderr)
+        return 2
+    parser = build_parser(algo)
+    args = parser.parse_args(arguments)
     try:
         return int(args.func(args))
-    except (ValueError, KeyError, TypeError, FileNotFoundError) as err:
+    except (ValueError, KeyError, TypeError, FileNotFoundError, FileExistsError) as err:
         print(f"spacemarl {args.command}: error: {err}", file=sys.stderr)
         return 2
 
