@@ -2,26 +2,36 @@
 
 The document visualises, for the four rewards, how often a rover's reward moves with the system
 objective (alignment) and how much more it reacts to the rover's own actions than to the others'
-(sensitivity): P is highly sensitive but poorly aligned in the centre of the state space, G is
-aligned but insensitive, D is high on both and D(PO) (D at a communication radius of 10) is
+(sensitivity): P is highly sensitive but has "low alignment with the global reward in most of
+the center areas, which correspond to a moderate concentration of rovers and POIs" (Fig. 9), G
+is aligned but insensitive, D is high on both and D(PO) (D at a communication radius of 10) is
 slightly less aligned; in the x–y plane D(PO) builds "aligned bridges" towards the high-value
-POI where P is anti-aligned.
+POI where P is anti-aligned (Fig. 10).
 
-Here states are sampled from trained teams (short CCEA runs with G and D on ``paper-fig4``) and
-untrained teams (random networks); at a random step one rover is picked and, open loop, either
-its own actions from that step on or the other rovers' are replaced by uniform random actions
-(the rest replayed unchanged). The estimator of :mod:`spacemarl.credit.alignment` turns the
-pairs into alignment and sensitivity; the report bins them as Fig. 9 (the rover's summed POI
-and rover sensors) and Fig. 10 (its x–y position) and checks the document's statements with
-bootstrap intervals over the sampled states.
+States are sampled from teams of three sources on ``paper-fig4``: CCEA champions trained with G,
+CCEA champions trained with D (each trained by the pipeline's cell,
+:func:`spacemarl.pipeline.cell.run_cell`) and untrained teams (random networks). At a random
+step one rover is picked and, open loop, either its own actions from that step on or the other
+rovers' are replaced by uniform random actions (the rest replayed unchanged). One runner cell
+per source trains its teams, samples its states and evaluates all four rewards on the same
+states with :mod:`spacemarl.credit.alignment`; the analysis pools the sources.
+
+Claims (rules fixed in code before the run): every interval is a 95 % bootstrap over *teams* —
+the independent unit; a team's sampled states are not independent of each other — resampled
+within each source. F(G) = 1, F(D) = 1 and P's infinite sensitivity ratios hold by construction
+(open-loop perturbations; P ignores the other rovers) and are sanity checks. P's misalignment is
+measured where the document places it: the central region of the Fig. 9 plane
+(:func:`central_region`).
+
+It runs on the reproduction framework (:mod:`spacemarl.experiments.framework`): this module
+supplies its sizes, its cells (:func:`grid`) and its analysis (:func:`analyse`).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import json
-import time
-from dataclasses import asdict, dataclass
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -29,17 +39,13 @@ import jax
 import jax.numpy as jnp
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.patches import Rectangle
 
 import spacemarl.envs  # noqa: F401  (registers the environments)
-from spacemarl.algos.ccea import CCEA, CCEAConfig
-from spacemarl.algos.common.rollout import record_episode, team_act
-from spacemarl.analysis.provenance import provenance_markdown
-from spacemarl.analysis.report import (
-    figures_markdown,
-    format_ci,
-    markdown_table,
-    write_csv,
-)
+from spacemarl.algos.api import Algorithm, make_algorithm
+from spacemarl.algos.common.rollout import record_episode
+from spacemarl.analysis.claims import Claim, Kind, Rule
+from spacemarl.analysis.report import write_csv
 from spacemarl.core.registry import make
 from spacemarl.credit.alignment import (
     DEFAULT_TOLERANCE,
@@ -52,21 +58,53 @@ from spacemarl.credit.alignment import (
 )
 from spacemarl.credit.structures import SHORT_NAMES
 from spacemarl.envs.rover import RoverEnv, RoverParams, RoverSummary
-from spacemarl.experiments.rover_coupling import ccea_cell, collect_policies
-from spacemarl.experiments.runs import begin_run
-from spacemarl.experiments.training import load_policies
-from spacemarl.runner import Cell, cell_dir, run_grid
-from spacemarl.storage import write_text_atomic
+from spacemarl.experiments.framework import Analysis, Reproduction, ResultsByKey, Section
+from spacemarl.pipeline import RunSpec, load_policies
+from spacemarl.pipeline.cell import run_cell
+from spacemarl.pipeline.train import CHECKPOINT
+from spacemarl.runner import Cell
+from spacemarl.storage import write_json_atomic
 from spacemarl.style import STYLE, save_figure
 
 Array = jax.Array
 
 NAME = "rover-alignment"
 PRESET = "paper-fig4"
+LEARNER = "ccea"
 REWARDS: tuple[str, ...] = ("local", "global", "difference", "difference_po")
 TRAIN_REWARDS: tuple[str, ...] = ("global", "difference")
+UNTRAINED = "untrained"
+SOURCES: tuple[str, ...] = (*TRAIN_REWARDS, UNTRAINED)  # the order of the teams
+FEATURES: tuple[str, ...] = ("poi_sensor", "rover_sensor", "x", "y", "step")
 LOG_CAP = 6.0  # |log10 L| beyond this (and ±inf) is capped in differences and figures
 FIG9_CAP = 2.0  # brightness of a sensitivity symbol saturates at |log10 L| = 2
+# The document's "center areas ... a moderate concentration of rovers and POIs" (Fig. 9): the
+# sampled states whose summed POI sensor AND summed rover sensor both lie between these
+# quantiles of all sampled states (the middle third of each axis of the Fig. 9 plane).
+CENTRAL_QUANTILES = (1.0 / 3.0, 2.0 / 3.0)
+N_BOOT = 2000
+# the decision rules, fixed before any run
+EXACT = Rule.contains(1.0)  # an identity: the (degenerate) interval must be exactly 1
+BEATS = Rule.above(0.0)  # a difference holds when its interval lies above 0
+BELOW_HALF = Rule.below(0.5)  # "low alignment": P's interval below F = ½ (a "−" in Fig. 9)
+# The claims the quick claim test asserts, chosen before it first ran: every claim the test
+# asserted before the move (P's misalignment now measured in the central region, the identities
+# now sanity checks); "F(P) < ½, central region" is reported only.
+ASSERTED: frozenset[str] = frozenset(
+    {
+        "F(G) = 1",
+        "F(D) = 1",
+        "F(D) > F(P), central region",
+        "F(G) > F(P)",
+        "F(D) > F(D(PO))",
+        "F(D(PO)) > F(P)",
+        "F(D(PO)) > F(P), middle third of x",
+        "L(P) > L(D)",
+        "L(P) > L(G)",
+        "L(D) > L(G)",
+        "L(D(PO)) > L(G)",
+    }
+)
 
 
 @dataclass(frozen=True)
@@ -136,16 +174,6 @@ SIZES: dict[str, Size] = {
 }
 
 
-@dataclass
-class Outcome:
-    """What a run produced: the estimate per reward, the sampled features and the claims."""
-
-    run_dir: Path
-    results: dict[str, AlignmentResult]  # reward -> per-sample values and summary
-    features: dict[str, np.ndarray]  # name -> (S,) (same states for every reward)
-    claims: list[dict[str, Any]]
-
-
 # -- sampling perturbed episodes -------------------------------------------------------------
 def perturbed_positions(
     env: RoverEnv,
@@ -189,24 +217,26 @@ def sample_state(
     env: RoverEnv,
     params: RoverParams,
     summary_params: RoverParams,
-    algo: CCEA,
-    team: Array,
+    algo: Algorithm[Any],
+    team: Any,
     key: Array,
     n_perturbations: int,
 ) -> tuple[RoverSummary, RoverSummary, RoverSummary, Array, Array]:
     """One sampled state with its own and others' perturbations.
 
-    Plays one episode of ``team (N, num_params)``, draws a step ``t0`` in ``0 .. T − 1`` and a
-    rover ``i``, and replaces, open loop, either rover ``i``'s actions from ``t0`` on or every
-    other rover's by uniform random actions in ``[−1, 1]²``.
+    Plays one episode of ``team`` — the learner's ``policy_params`` of one seed, e.g. a CCEA
+    team ``(N, num_params)`` — with its greedy policy (``algo.make_policy``), draws a step
+    ``t0`` in ``0 .. T − 1`` and a rover ``i``, and replaces, open loop, either rover ``i``'s
+    actions from ``t0`` on or every other rover's by uniform random actions in ``[−1, 1]²``.
+    ``summary_params`` are the parameters the rewards read (D(PO)'s communication radius).
 
     Returns:
         base summary; own perturbations ``(K, …)``; others' perturbations ``(K, …)``; the rover
         ``() int32``; features ``(5,)`` = (summed POI sensor, summed rover sensor, x, y, t0) of
-        rover ``i`` at step ``t0``.
+        rover ``i`` at step ``t0`` (:data:`FEATURES`).
     """
     k_episode, k_step, k_agent, k_self, k_others = jax.random.split(key, 5)
-    states, _ = record_episode(env, params, team_act(algo.team_policy(team)), k_episode)
+    states, _ = record_episode(env, params, algo.make_policy(team), k_episode, algo.init_carry())
     n, horizon = env.num_agents, env.max_steps
     start = jax.random.randint(k_step, (), 0, horizon)
     agent = jax.random.randint(k_agent, (), 0, n)
@@ -245,17 +275,115 @@ def sample_state(
     return summarise(states.positions), own, others, agent, features
 
 
-FEATURES: tuple[str, ...] = ("poi_sensor", "rover_sensor", "x", "y", "step")
+def untrained_teams(algo: Algorithm[Any], params: Any, n_teams: int, seed: int) -> Array:
+    """``(n_teams, N, num_params)`` random teams, drawn as CCEA draws its initial networks
+    (``init_std`` × a standard normal), from ``fold_in(PRNGKey(seed), 1)``."""
+    template = algo.policy_template(params)
+    key = jax.random.fold_in(jax.random.PRNGKey(seed), 1)
+    return algo.config.init_std * jax.random.normal(key, (n_teams, *template.shape))
+
+
+def estimate_states(
+    env: RoverEnv,
+    params: RoverParams,
+    algo: Algorithm[Any],
+    teams: Array,
+    *,
+    first_team: int,
+    samples_per_team: int,
+    perturbations: int,
+    batch: int,
+    communication_radius: float,
+    tolerance: float,
+    seed: int,
+) -> dict[str, np.ndarray]:
+    """Sample ``samples_per_team`` states of each of ``teams (M, N, num_params)`` and evaluate
+    every reward of :data:`REWARDS` on them.
+
+    Sample ``s`` of the run (team ``first_team + s // samples_per_team``) draws its episode,
+    step, rover and perturbations from ``fold_in(PRNGKey(seed), s)``, so a team's states do not
+    depend on which cell samples it. All rewards see the same states and perturbations.
+
+    Returns:
+        ``aligned``, ``counted``, ``left_out`` ``(R, S) int32``; ``self_change``,
+        ``others_change`` ``(R, S)`` (R rewards in :data:`REWARDS` order, S = M ·
+        samples_per_team); ``agent (S,)``, ``features (S, 5)`` (:data:`FEATURES`), ``team
+        (S,)`` (the run's team index).
+    """
+    n_samples = teams.shape[0] * samples_per_team
+    local_team = np.repeat(np.arange(teams.shape[0]), samples_per_team)
+    first = first_team * samples_per_team
+    root = jax.random.PRNGKey(seed)
+    sample_keys = jax.vmap(lambda s: jax.random.fold_in(root, s))(
+        jnp.arange(first, first + n_samples)
+    )
+    summary_params = dataclasses.replace(params, communication_radius=communication_radius)
+    objective_fn = env_objective(env)
+    reward_fns = [env_reward(env, reward) for reward in REWARDS]
+
+    @jax.jit
+    def run_batch(batch_teams: Array, keys: Array) -> tuple[Array, ...]:
+        base, own, others, agent, features = jax.vmap(
+            lambda t, k: sample_state(env, params, summary_params, algo, t, k, perturbations)
+        )(batch_teams, keys)
+        per_reward = [
+            sample_values(fn, objective_fn, base, own, others, agent, tolerance)
+            for fn in reward_fns
+        ]
+        return (*(jnp.stack(v) for v in zip(*per_reward, strict=True)), agent, features)
+
+    parts: list[list[np.ndarray]] = []
+    for begin in range(0, n_samples, batch):
+        index = np.arange(begin, begin + batch) % n_samples  # the last batch wraps (same shape)
+        out = [np.asarray(o) for o in run_batch(teams[local_team[index]], sample_keys[index])]
+        keep = min(batch, n_samples - begin)
+        *by_reward, agent, features = out
+        parts.append([*(v[:, :keep] for v in by_reward), agent[:keep], features[:keep]])
+    columns = list(zip(*parts, strict=True))
+    arrays = {name: np.concatenate(columns[i], axis=1) for i, name in enumerate(PER_REWARD)}
+    arrays["agent"] = np.concatenate(columns[len(PER_REWARD)])
+    arrays["features"] = np.concatenate(columns[len(PER_REWARD) + 1])
+    arrays["team"] = first_team + local_team
+    return arrays
+
+
+PER_REWARD: tuple[str, ...] = ("aligned", "counted", "left_out", "self_change", "others_change")
+
+
+def result_of(arrays: Mapping[str, np.ndarray], reward: str, tolerance: float) -> AlignmentResult:
+    """The :class:`AlignmentResult` of ``reward`` from :func:`estimate_states`' arrays."""
+    row = REWARDS.index(reward)
+    aligned, counted, left_out, self_change, others_change = (
+        arrays[name][row] for name in PER_REWARD
+    )
+    return summarize(aligned, counted, left_out, self_change, others_change, tolerance)
 
 
 # -- the cells -------------------------------------------------------------------------------
-def alignment_cell(
+def train_spec(size: Size, reward: str) -> RunSpec:
+    """The CCEA training of one source: the same seeds and evaluation episodes for G and D."""
+    return RunSpec(
+        env_id="rover-v0",
+        algo=LEARNER,
+        preset=PRESET,
+        overrides={"reward": reward},
+        config={"population_size": size.population, "eval_episodes": size.eval_episodes},
+        seeds=size.seeds,
+        updates=size.generations,
+        chunk=size.chunk,
+        seed=0,
+        eval_episodes=size.eval_episodes,
+    )
+
+
+def states_cell(
     cell_dir: Path,
     *,
     preset: str,
-    reward: str,
-    policies: list[str],
-    untrained_teams: int,
+    source: str,
+    train: dict[str, Any] | None,
+    untrained: int,
+    first_team: int,
     samples_per_team: int,
     perturbations: int,
     batch: int,
@@ -263,124 +391,244 @@ def alignment_cell(
     tolerance: float = DEFAULT_TOLERANCE,
     seed: int = 0,
 ) -> dict[str, Any]:
-    """Runner cell: alignment and sensitivity of ``reward`` on states of trained/untrained teams.
+    """Runner cell: the teams of one source, their sampled states and every reward's estimate.
 
-    The sampled states depend only on the teams and ``seed``, so every reward's cell sees the
-    same states and perturbations (the comparisons are paired by sample). Writes
-    ``samples.npz`` (per-sample counts, changes, features and team source) under ``cell_dir``.
+    With ``train`` (a :meth:`RunSpec.to_json`), trains the teams by the pipeline's cell
+    (:func:`~spacemarl.pipeline.cell.run_cell`: policies ``policies/<preset>-<source>.json``,
+    the evaluation of every seed, the curves) and samples each seed's champion team; without,
+    samples ``untrained`` random teams (:func:`untrained_teams`). Writes ``samples.npz``
+    (:func:`estimate_states`' arrays and ``rewards``) under ``cell_dir``.
 
     Returns:
-        the summary of :class:`~spacemarl.credit.alignment.AlignmentResult` (all samples) plus
-        ``trained`` and ``untrained`` summaries and ``samples_file`` (the file name).
+        ``source``, ``teams``, ``first_team``, ``samples``, ``samples_file``, ``tolerance``,
+        ``estimates`` (every reward's :meth:`AlignmentResult.to_summary`) and, for trained
+        teams, ``training`` (the pipeline cell's result).
     """
     env, params = make("rover-v0", preset)
-    assert isinstance(env, RoverEnv) and isinstance(params, RoverParams)
-    algo = CCEA(env, CCEAConfig())
-    teams, sources = [], []
-    for path in policies:
-        loaded = load_policies(path)
-        if loaded.teams.shape[1:] != (env.num_agents, algo.network.num_params):
-            raise ValueError(f"{path}: teams of shape {loaded.teams.shape} do not fit {preset}")
-        teams.append(np.asarray(loaded.teams))
-        sources += [str(loaded.spec.overrides.get("reward", "trained"))] * loaded.teams.shape[0]
-    init_key = jax.random.fold_in(jax.random.PRNGKey(seed), 1)
-    shape = (untrained_teams, env.num_agents, algo.network.num_params)
-    teams.append(np.asarray(algo.config.init_std * jax.random.normal(init_key, shape)))
-    sources += ["untrained"] * untrained_teams
-    all_teams = jnp.asarray(np.concatenate(teams))
-    n_samples = all_teams.shape[0] * samples_per_team
-    team_of = np.repeat(np.arange(all_teams.shape[0]), samples_per_team)
-    sample_keys = jax.vmap(lambda s: jax.random.fold_in(jax.random.PRNGKey(seed), s))(
-        jnp.arange(n_samples)
+    if not isinstance(env, RoverEnv) or not isinstance(params, RoverParams):
+        raise TypeError(f"states_cell: rover-v0 {preset!r} did not build a RoverEnv")
+    out: dict[str, Any] = {"source": source}
+    if train is not None:
+        # the checkpoint stays until the estimate is written: a cell rerun after a crash in the
+        # estimate loads the finished training instead of repeating it
+        trained = run_cell(cell_dir, train, name=f"{preset}-{source}", keep_checkpoint=True)
+        loaded = load_policies(cell_dir / trained["policies"])
+        algo = make_algorithm(loaded.spec.algo, env, loaded.spec.learner_config())
+        teams = jnp.asarray(loaded.policies)
+        out["training"] = trained
+    else:
+        algo = make_algorithm(LEARNER, env)
+        teams = untrained_teams(algo, params, untrained, seed)
+    expected = tuple(algo.policy_template(params).shape)
+    if tuple(teams.shape[1:]) != expected:
+        raise ValueError(
+            f"states_cell {source!r}: teams of shape {tuple(teams.shape)} do not fit {preset} "
+            f"(one team is {expected})"
+        )
+    arrays = estimate_states(
+        env,
+        params,
+        algo,
+        teams,
+        first_team=first_team,
+        samples_per_team=samples_per_team,
+        perturbations=perturbations,
+        batch=batch,
+        communication_radius=communication_radius,
+        tolerance=tolerance,
+        seed=seed,
     )
-    summary_params = dataclasses.replace(params, communication_radius=communication_radius)
-    reward_fn = env_reward(env, reward)
-    objective_fn = env_objective(env)
-
-    @jax.jit
-    def run_batch(batch_teams: Array, keys: Array) -> tuple[Array, ...]:
-        base, own, others, agent, features = jax.vmap(
-            lambda t, k: sample_state(env, params, summary_params, algo, t, k, perturbations)
-        )(batch_teams, keys)
-        values = sample_values(reward_fn, objective_fn, base, own, others, agent, tolerance)
-        return (*values, agent, features)
-
-    outputs: list[list[np.ndarray]] = []
-    for begin in range(0, n_samples, batch):
-        index = np.arange(begin, begin + batch) % n_samples  # the last batch wraps (same shape)
-        out = run_batch(all_teams[team_of[index]], sample_keys[index])
-        keep = min(batch, n_samples - begin)
-        outputs.append([np.asarray(o)[:keep] for o in out])
-    aligned, counted, left_out, own_change, others_change, agent, features = (
-        np.concatenate(parts) for parts in zip(*outputs, strict=True)
-    )
-    source = np.asarray(sources)[team_of]
-    result = summarize(aligned, counted, left_out, own_change, others_change, tolerance)
-    samples = cell_dir / "samples.npz"
-    np.savez(
-        samples,
-        aligned=aligned,
-        counted=counted,
-        left_out=left_out,
-        self_change=own_change,
-        others_change=others_change,
-        agent=agent,
-        features=features,
-        source=source,
-        team=team_of,
-    )
-    trained = source != "untrained"
+    samples = Path(cell_dir) / "samples.npz"
+    stored: dict[str, Any] = {"rewards": np.asarray(REWARDS), **arrays}
+    np.savez(samples, **stored)
+    (Path(cell_dir) / CHECKPOINT).unlink(missing_ok=True)
     return {
-        **result.to_summary(),
-        "trained": select(result, trained, tolerance).to_summary(),
-        "untrained": select(result, ~trained, tolerance).to_summary(),
+        **out,
+        "teams": int(teams.shape[0]),
+        "first_team": first_team,
+        "samples": int(arrays["team"].shape[0]),
         "samples_file": samples.name,
         "tolerance": tolerance,
+        "estimates": {r: result_of(arrays, r, tolerance).to_summary() for r in REWARDS},
     }
 
 
-def training_cells(size: Size) -> list[Cell]:
-    """Short CCEA runs on the preset (one cell per training reward, seeds vmapped)."""
-    return [
-        Cell(
-            key=f"train-{PRESET}-{reward}",
-            fn=f"{ccea_cell.__module__}:{ccea_cell.__name__}",
-            kwargs={
-                "preset": PRESET,
-                "reward": reward,
-                "seeds": size.seeds,
-                "population": size.population,
-                "generations": size.generations,
-                "chunk": size.chunk,
-                "eval_episodes": size.eval_episodes,
-            },
+def cell_key(source: str) -> str:
+    """``states-paper-fig4-<source>``: the cell of one source's teams."""
+    return f"states-{PRESET}-{source}"
+
+
+def grid(size: Size) -> list[Cell]:
+    """One cell per source (G-trained, D-trained, untrained); their teams numbered in order."""
+    cells = []
+    first_team = 0
+    for source in SOURCES:
+        trained = source != UNTRAINED
+        cells.append(
+            Cell(
+                key=cell_key(source),
+                fn=f"{__name__}:{states_cell.__name__}",
+                kwargs={
+                    "preset": PRESET,
+                    "source": source,
+                    "train": train_spec(size, source).to_json() if trained else None,
+                    "untrained": 0 if trained else size.untrained_teams,
+                    "first_team": first_team,
+                    "samples_per_team": size.samples_per_team,
+                    "perturbations": size.perturbations,
+                    "batch": size.batch,
+                    "communication_radius": size.communication_radius,
+                },
+            )
         )
-        for reward in TRAIN_REWARDS
-    ]
+        first_team += size.seeds if trained else size.untrained_teams
+    return cells
 
 
-def estimation_cells(size: Size, policies: list[str]) -> list[Cell]:
-    """One alignment cell per evaluated reward; all sample the same states."""
-    return [
-        Cell(
-            key=f"alignment-{PRESET}-{reward}",
-            fn=f"{__name__}:alignment_cell",
-            kwargs={
-                "preset": PRESET,
-                "reward": reward,
-                "policies": policies,
-                "untrained_teams": size.untrained_teams,
-                "samples_per_team": size.samples_per_team,
-                "perturbations": size.perturbations,
-                "batch": size.batch,
-                "communication_radius": size.communication_radius,
-            },
-        )
-        for reward in REWARDS
-    ]
+# -- the pooled samples ----------------------------------------------------------------------
+@dataclass(frozen=True)
+class Samples:
+    """Every sampled state of a run, pooled over the cells (teams in :data:`SOURCES` order).
+
+    Attributes:
+        results: reward -> :class:`AlignmentResult` over all ``S`` states (the same states).
+        features: name (:data:`FEATURES`) -> ``(S,)``.
+        team: ``(S,) int`` the team each state was sampled from.
+        source: ``(S,) str`` the team's source (``global``, ``difference``, ``untrained``).
+        tolerance: the estimate's tolerance.
+    """
+
+    results: dict[str, AlignmentResult]
+    features: dict[str, np.ndarray]
+    team: np.ndarray
+    source: np.ndarray
+    tolerance: float
 
 
-# -- analysis --------------------------------------------------------------------------------
+def load_samples(results: ResultsByKey, run_dir: Path) -> Samples:
+    """Read every cell's ``samples.npz`` and pool them."""
+    stored: list[dict[str, np.ndarray]] = []
+    tolerance = DEFAULT_TOLERANCE
+    for source in SOURCES:
+        key = cell_key(source)
+        result = results[key]
+        tolerance = float(result["tolerance"])
+        with np.load(run_dir / "cells" / key / result["samples_file"]) as data:
+            if tuple(data["rewards"]) != REWARDS:
+                raise ValueError(f"{key}: samples of rewards {tuple(data['rewards'])}")
+            arrays = {name: np.asarray(data[name]) for name in data.files}
+        arrays["source"] = np.full(arrays["team"].shape, source)
+        stored.append(arrays)
+    pooled = {
+        name: np.concatenate([s[name] for s in stored], axis=1 if name in PER_REWARD else 0)
+        for name in (*PER_REWARD, "agent", "features", "team", "source")
+    }
+    return Samples(
+        results={r: result_of(pooled, r, tolerance) for r in REWARDS},
+        features={name: pooled["features"][:, i] for i, name in enumerate(FEATURES)},
+        team=pooled["team"],
+        source=pooled["source"],
+        tolerance=tolerance,
+    )
+
+
+def central_region(features: Mapping[str, np.ndarray]) -> tuple[np.ndarray, dict[str, Any]]:
+    """The Fig. 9 plane's centre: ``(mask (S,) bool, bounds)``.
+
+    A state is central when its rover's summed POI sensor and its summed rover sensor both lie
+    between the :data:`CENTRAL_QUANTILES` of all sampled states (inclusive); ``bounds`` gives
+    each feature's ``(low, high)``.
+    """
+    mask = np.ones(features["poi_sensor"].shape, bool)
+    bounds = {}
+    for name in ("poi_sensor", "rover_sensor"):
+        low, high = np.quantile(features[name], CENTRAL_QUANTILES)
+        mask &= (features[name] >= low) & (features[name] <= high)
+        bounds[name] = (float(low), float(high))
+    return mask, bounds
+
+
+def middle_third_x(features: Mapping[str, np.ndarray], world_width: float) -> np.ndarray:
+    """``(S,) bool``: the rover's x in the middle third of the world (Fig. 10's "bridges")."""
+    x = features["x"]
+    return (x > world_width / 3) & (x < 2 * world_width / 3)
+
+
+# -- the team bootstrap ----------------------------------------------------------------------
+@dataclass(frozen=True)
+class TeamResamples:
+    """Sample indices by team and their bootstrap over teams.
+
+    Attributes:
+        everything: ``(S,)`` every sample.
+        per_team: the samples of each team, in team order.
+        draws: ``n_boot`` resamples: per source as many of its teams as it has, drawn with
+            replacement, each contributing all its samples.
+    """
+
+    everything: np.ndarray
+    per_team: list[np.ndarray]
+    draws: list[np.ndarray]
+
+    @classmethod
+    def of(
+        cls, team: np.ndarray, source: np.ndarray, n_boot: int = N_BOOT, seed: int = 0
+    ) -> TeamResamples:
+        """The resamples of states from ``team (S,)`` of ``source (S,)`` (the strata)."""
+        team = np.asarray(team)
+        teams = np.unique(team)
+        per_team = [np.flatnonzero(team == t) for t in teams]
+        source_of = {t: np.asarray(source)[idx[0]] for t, idx in zip(teams, per_team, strict=True)}
+        strata = [
+            np.flatnonzero([source_of[t] == s for t in teams])
+            for s in sorted(set(source_of.values()))
+        ]
+        rng = np.random.default_rng(seed)
+        draws = []
+        for _ in range(n_boot):
+            chosen = np.concatenate([rng.choice(members, members.size) for members in strata])
+            draws.append(np.concatenate([per_team[i] for i in chosen]))
+        return cls(np.arange(team.size), per_team, draws)
+
+    @property
+    def n_teams(self) -> int:
+        """How many teams (the independent units)."""
+        return len(self.per_team)
+
+    def interval(
+        self, statistic: Callable[[np.ndarray], float], confidence: float = 0.95
+    ) -> tuple[float, float, float, list[float]]:
+        """``(estimate, low, high, per team)`` of ``statistic(sample indices) -> float``.
+
+        The interval is the percentile interval over :attr:`draws` (NaN draws — no sample
+        counted in a resample — are ignored); ``per team`` is the statistic of each team's own
+        samples, where it is defined.
+        """
+        draws = np.array([statistic(index) for index in self.draws])
+        tail = (1.0 - confidence) / 2.0
+        low, high = np.nanquantile(draws, [tail, 1.0 - tail])
+        per_team = [statistic(index) for index in self.per_team]
+        defined = [float(v) for v in per_team if np.isfinite(v)]
+        return float(statistic(self.everything)), float(low), float(high), defined
+
+
+def pooled_alignment(
+    result: AlignmentResult, mask: np.ndarray | None = None
+) -> Callable[[np.ndarray], float]:
+    """``index -> F``: the fraction of aligned pairs over the counted pairs of the samples
+    ``index`` (restricted to ``mask``), NaN when none is counted."""
+    aligned = np.asarray(result.aligned, np.float64)
+    counted = np.asarray(result.counted, np.float64)
+    where = np.ones(aligned.shape, bool) if mask is None else np.asarray(mask, bool)
+
+    def statistic(index: np.ndarray) -> float:
+        keep = index[where[index]]
+        total = counted[keep].sum()
+        return float(aligned[keep].sum() / total) if total > 0 else float("nan")
+
+    return statistic
+
+
 def capped_log_sensitivity(sensitivity: np.ndarray) -> np.ndarray:
     """``log10 L`` clipped to ``[−LOG_CAP, LOG_CAP]`` (``±inf`` become the caps; NaN stays)."""
     with np.errstate(divide="ignore"):
@@ -388,151 +636,356 @@ def capped_log_sensitivity(sensitivity: np.ndarray) -> np.ndarray:
     return np.clip(logs, -LOG_CAP, LOG_CAP)
 
 
-def _bootstrap(statistic: Any, n: int, n_boot: int = 2000, seed: int = 0) -> tuple[float, float]:
-    rng = np.random.default_rng(seed)
-    draws = np.array([statistic(rng.integers(0, n, n)) for _ in range(n_boot)])
-    low, high = np.nanquantile(draws, [0.025, 0.975])
-    return float(low), float(high)
-
-
-def alignment_difference(
-    better: AlignmentResult, worse: AlignmentResult, mask: np.ndarray | None = None, seed: int = 0
-) -> tuple[float, float, float]:
-    """``F(better) − F(worse)`` (pooled fractions) with a 95 % bootstrap over sampled states.
-
-    Both results must come from the same sampled states (resampled jointly).
-    """
-    arrays = [
-        np.asarray(x, np.float64)
-        for x in (better.aligned, better.counted, worse.aligned, worse.counted)
-    ]
-    if mask is not None:
-        arrays = [a[np.asarray(mask, bool)] for a in arrays]
-    a_aligned, a_counted, b_aligned, b_counted = arrays
+def median_log_sensitivity(result: AlignmentResult) -> Callable[[np.ndarray], float]:
+    """``index -> median capped log10 L`` of the samples ``index`` (NaN when none is defined)."""
+    logs = capped_log_sensitivity(np.asarray(result.sensitivity))
 
     def statistic(index: np.ndarray) -> float:
-        a = a_aligned[index].sum() / max(a_counted[index].sum(), 1.0)
-        b = b_aligned[index].sum() / max(b_counted[index].sum(), 1.0)
-        return float(a - b)
+        values = logs[index]
+        values = values[~np.isnan(values)]
+        return float(np.median(values)) if values.size else float("nan")
 
-    point = statistic(np.arange(len(a_aligned)))
-    low, high = _bootstrap(statistic, len(a_aligned), seed=seed)
-    return point, low, high
+    return statistic
 
 
-def sensitivity_difference(
-    better: AlignmentResult, worse: AlignmentResult, seed: int = 0
-) -> tuple[float, float, float]:
-    """Median capped ``log10 L`` of ``better`` minus ``worse``, bootstrap over sampled states."""
-    a = capped_log_sensitivity(np.asarray(better.sensitivity))
-    b = capped_log_sensitivity(np.asarray(worse.sensitivity))
-
-    def statistic(index: np.ndarray) -> float:
-        return float(np.nanmedian(a[index]) - np.nanmedian(b[index]))
-
-    point = statistic(np.arange(len(a)))
-    low, high = _bootstrap(statistic, len(a), seed=seed)
-    return point, low, high
+def difference(
+    better: Callable[[np.ndarray], float], worse: Callable[[np.ndarray], float]
+) -> Callable[[np.ndarray], float]:
+    """``index -> better(index) − worse(index)`` (the same samples on both sides: paired)."""
+    return lambda index: better(index) - worse(index)
 
 
-def claims_table(
-    results: dict[str, AlignmentResult], features: dict[str, np.ndarray], world_width: float
-) -> list[dict[str, Any]]:
-    """The document's statements about Figs. 9–10 against the estimates."""
-    rows: list[dict[str, Any]] = []
-    for reward in ("global", "difference"):
-        res = results[reward]
-        value = float(res.mean_alignment)
-        misaligned = int(np.sum(np.asarray(res.counted) - np.asarray(res.aligned)))
-        rows.append(
-            {
-                "claim": f"F({SHORT_NAMES[reward]}) = 1",
-                "document": f"{SHORT_NAMES[reward]} is perfectly aligned (factored)",
-                "measured": f"F = {value:.4f}, {misaligned} misaligned of "
-                f"{int(res.pairs_counted)} pairs",
-                "mean_difference": value - 1.0,
-                "ci_low": value - 1.0,
-                "ci_high": value - 1.0,
-                "holds": misaligned == 0,
-            }
-        )
-    middle = (features["x"] > world_width / 3) & (features["x"] < 2 * world_width / 3)
-    comparisons = (
-        ("difference", "local", None, "F(D) > F(P)", "P is poorly aligned in the centre (Fig. 9)"),
-        ("global", "local", None, "F(G) > F(P)", "P is poorly aligned, G aligned (Fig. 9)"),
-        (
+# -- claims ----------------------------------------------------------------------------------
+def _bootstrap_text(n_teams: int) -> str:
+    return (
+        f"95 % bootstrap over the {n_teams} teams ({N_BOOT} resamples of the teams within each "
+        "source: G-trained, D-trained, untrained)"
+    )
+
+
+def identity_claim(samples: Samples, reward: str, resamples: TeamResamples, document: str) -> Claim:
+    """``F(reward) = 1``, a sanity check: exact (no interval), every counted pair aligned."""
+    result = samples.results[reward]
+    aligned, counted = int(np.sum(result.aligned)), int(np.sum(result.counted))
+    value = aligned / max(counted, 1)
+    per_team = [pooled_alignment(result)(index) for index in resamples.per_team]
+    return Claim.from_interval(
+        f"F({SHORT_NAMES[reward]}) = 1",
+        document,
+        statistic=f"fraction of aligned own-perturbation pairs ({counted - aligned} misaligned "
+        f"of {counted}); an identity under open-loop perturbations, so exact (no interval)",
+        estimate=value,
+        ci_low=value,
+        ci_high=value,
+        rule=EXACT,
+        n_seeds=resamples.n_teams,
+        per_seed=[v for v in per_team if np.isfinite(v)],
+        kind="sanity check",
+        labels={"preset": PRESET},
+    )
+
+
+def alignment_claim(
+    samples: Samples,
+    better: str,
+    worse: str,
+    resamples: TeamResamples,
+    document: str,
+    *,
+    region: tuple[str, np.ndarray] | None = None,
+) -> Claim:
+    """``F(better) > F(worse)`` on the same states (optionally a named region of them)."""
+    where, mask = region if region is not None else ("", None)
+    a = pooled_alignment(samples.results[better], mask)
+    b = pooled_alignment(samples.results[worse], mask)
+    point, low, high, per_team = resamples.interval(difference(a, b))
+    suffix = f", {where}" if where else ""
+    return Claim.from_interval(
+        f"F({SHORT_NAMES[better]}) > F({SHORT_NAMES[worse]}){suffix}",
+        document,
+        statistic=f"pooled fraction of aligned own-perturbation pairs{suffix}, difference; "
+        + _bootstrap_text(resamples.n_teams),
+        estimate=point,
+        ci_low=low,
+        ci_high=high,
+        rule=BEATS,
+        n_seeds=resamples.n_teams,
+        per_seed=per_team,
+        labels={"preset": PRESET},
+        compared=(a(resamples.everything), b(resamples.everything)),
+    )
+
+
+def sensitivity_claim(
+    samples: Samples,
+    better: str,
+    worse: str,
+    resamples: TeamResamples,
+    document: str,
+    *,
+    kind: Kind = "reproduction",
+) -> Claim:
+    """``L(better) > L(worse)``: the difference of the median capped log10 L, same states."""
+    a = median_log_sensitivity(samples.results[better])
+    b = median_log_sensitivity(samples.results[worse])
+    point, low, high, per_team = resamples.interval(difference(a, b))
+    return Claim.from_interval(
+        f"L({SHORT_NAMES[better]}) > L({SHORT_NAMES[worse]})",
+        document,
+        statistic=f"median log10 L (±∞ capped at ±{LOG_CAP:g}), difference; "
+        + _bootstrap_text(resamples.n_teams),
+        estimate=point,
+        ci_low=low,
+        ci_high=high,
+        rule=BEATS,
+        n_seeds=resamples.n_teams,
+        per_seed=per_team,
+        kind=kind,
+        labels={"preset": PRESET},
+        compared=(a(resamples.everything), b(resamples.everything)),
+    )
+
+
+def claims_for(samples: Samples, world_width: float) -> list[Claim]:
+    """The document's statements about Figs. 9–10 against the estimates (:data:`ASSERTED`
+    marked), every interval a bootstrap over teams."""
+    resamples = TeamResamples.of(samples.team, samples.source)
+    central, _ = central_region(samples.features)
+    middle = middle_third_x(samples.features, world_width)
+    centre = ("central region", central)
+    p_central = pooled_alignment(samples.results["local"], central)
+    point, low, high, per_team = resamples.interval(p_central)
+    p_low = Claim.from_interval(
+        "F(P) < ½, central region",
+        "P has low alignment in most of the center areas: a − in Fig. 9",
+        statistic="pooled fraction of aligned own-perturbation pairs of P, central region; "
+        + _bootstrap_text(resamples.n_teams),
+        estimate=point,
+        ci_low=low,
+        ci_high=high,
+        rule=BELOW_HALF,
+        n_seeds=resamples.n_teams,
+        per_seed=per_team,
+        labels={"preset": PRESET},
+    )
+    sanity: Kind = "sanity check"
+    claims = [
+        identity_claim(samples, "global", resamples, "G is perfectly aligned (factored)"),
+        identity_claim(samples, "difference", resamples, "D is perfectly aligned (factored)"),
+        alignment_claim(
+            samples,
+            "difference",
+            "local",
+            resamples,
+            "P has low alignment in most of the center areas (a moderate concentration of "
+            "rovers and POIs), D is aligned (Fig. 9)",
+            region=centre,
+        ),
+        p_low,
+        alignment_claim(
+            samples, "global", "local", resamples, "P is poorly aligned, G aligned (Fig. 9)"
+        ),
+        alignment_claim(
+            samples,
             "difference",
             "difference_po",
-            None,
-            "F(D) > F(D(PO))",
-            "D(PO): a slight drop in alignment (Fig. 9)",
+            resamples,
+            "D(PO): a slight drop in alignment throughout the space (Fig. 9)",
         ),
-        (
+        alignment_claim(
+            samples,
             "difference_po",
             "local",
-            None,
-            "F(D(PO)) > F(P)",
+            resamples,
             "D(PO) stays aligned where P is not (Fig. 9)",
         ),
-        (
+        alignment_claim(
+            samples,
             "difference_po",
             "local",
-            middle,
-            "F(D(PO)) > F(P), middle third of x",
+            resamples,
             "aligned bridges of D(PO) towards the big POI where P is anti-aligned (Fig. 10)",
+            region=("middle third of x", middle),
         ),
-    )
-    for better, worse, mask, claim, document in comparisons:
-        point, low, high = alignment_difference(results[better], results[worse], mask)
-        rows.append(
-            {
-                "claim": claim,
-                "document": document,
-                "measured": f"{_pooled(results[better], mask):.3f} vs "
-                f"{_pooled(results[worse], mask):.3f}",
-                "mean_difference": point,
-                "ci_low": low,
-                "ci_high": high,
-                "holds": bool(low > 0),
-            }
-        )
-    for better, worse, claim, document in (
-        ("local", "difference", "L(P) > L(D)", "P is the most sensitive (infinite)"),
-        ("local", "global", "L(P) > L(G)", "P is highly sensitive, G insensitive (Fig. 9)"),
-        ("difference", "global", "L(D) > L(G)", "D is highly sensitive, G is not (Fig. 9)"),
-        (
+        sensitivity_claim(
+            samples,
+            "local",
+            "difference",
+            resamples,
+            "P is the most sensitive (infinite: P ignores the other rovers)",
+            kind=sanity,
+        ),
+        sensitivity_claim(
+            samples,
+            "local",
+            "global",
+            resamples,
+            "P is highly sensitive, G insensitive (Fig. 9; P's L is infinite by construction)",
+            kind=sanity,
+        ),
+        sensitivity_claim(
+            samples, "difference", "global", resamples, "D is highly sensitive, G is not (Fig. 9)"
+        ),
+        sensitivity_claim(
+            samples,
             "difference_po",
             "global",
-            "L(D(PO)) > L(G)",
+            resamples,
             "D(PO)'s sensitivity remains strong everywhere (Fig. 9)",
         ),
-    ):
-        point, low, high = sensitivity_difference(results[better], results[worse])
-        rows.append(
-            {
-                "claim": claim,
-                "document": document,
-                "measured": f"median L {_median(results[better])} vs {_median(results[worse])}",
-                "mean_difference": point,
-                "ci_low": low,
-                "ci_high": high,
-                "holds": bool(low > 0),
-            }
-        )
-    return rows
+    ]
+    return [dataclasses.replace(c, asserted=c.statement in ASSERTED) for c in claims]
 
 
-def _pooled(result: AlignmentResult, mask: np.ndarray | None) -> float:
-    keep = np.ones(result.aligned.shape, bool) if mask is None else np.asarray(mask, bool)
-    counted = np.asarray(result.counted)[keep].sum()
-    return float(np.asarray(result.aligned)[keep].sum() / max(counted, 1))
+# -- analysis --------------------------------------------------------------------------------
+def analyse(results: ResultsByKey, size: Size, run_dir: Path) -> Analysis:
+    """Claims, figures and report sections from the three cells' samples.
+
+    Writes ``results/samples.csv`` (every state × reward with its features and source),
+    ``results/summary.json`` (every reward's summary over all, trained, untrained and central
+    states) and the figures ``figures/fig9_state_space.png`` and ``figures/fig10_plane.png``.
+    """
+    samples = load_samples(results, run_dir)
+    _, params = make("rover-v0", PRESET)
+    assert isinstance(params, RoverParams)
+    claims = claims_for(samples, float(params.world_width))
+    central, bounds = central_region(samples.features)
+    summaries = _summaries(samples, central)
+    _write_results(run_dir, samples, summaries)
+    fig_dir = run_dir / "figures"
+    figures = {
+        "Fig. 9: alignment and sensitivity over more POIs × more rovers": figure_state_space(
+            samples.results, samples.features, size.feature_bins, fig_dir / "fig9_state_space.png"
+        ),
+        "Fig. 10: alignment in the x–y plane": figure_plane(
+            samples.results, samples.features, size.xy_bins, params, fig_dir / "fig10_plane.png"
+        ),
+    }
+    finals = {
+        source: np.asarray(results[cell_key(source)]["training"]["evaluation"]["info"]["objective"])
+        for source in TRAIN_REWARDS
+    }
+    sections = [
+        _setting(size, samples, finals, central, bounds),
+        _per_reward(samples, summaries),
+    ]
+    return Analysis(claims, figures, sections)
 
 
-def _median(result: AlignmentResult) -> str:
-    value = float(result.median_sensitivity)
+def _summaries(samples: Samples, central: np.ndarray) -> dict[str, dict[str, Any]]:
+    trained = samples.source != UNTRAINED
+    out = {}
+    for reward, result in samples.results.items():
+        out[reward] = {
+            **result.to_summary(),
+            "trained": select(result, trained, samples.tolerance).to_summary(),
+            "untrained": select(result, ~trained, samples.tolerance).to_summary(),
+            "central": select(result, central, samples.tolerance).to_summary(),
+        }
+    return out
+
+
+def _write_results(
+    run_dir: Path, samples: Samples, summaries: Mapping[str, dict[str, Any]]
+) -> None:
+    out = run_dir / "results"
+    header = ["reward", "sample", "team", "source", *FEATURES]
+    header += ["aligned", "counted", "left_out", "self_change", "others_change", "sensitivity"]
+    features = samples.features
+    write_csv(
+        out / "samples.csv",
+        header,
+        (
+            [
+                reward,
+                s,
+                int(samples.team[s]),
+                str(samples.source[s]),
+                *(float(features[f][s]) for f in FEATURES),
+                int(res.aligned[s]),
+                int(res.counted[s]),
+                int(res.left_out[s]),
+                float(res.self_change[s]),
+                float(res.others_change[s]),
+                float(res.sensitivity[s]),
+            ]
+            for reward, res in samples.results.items()
+            for s in range(res.aligned.shape[0])
+        ),
+    )
+    write_json_atomic(out / "summary.json", dict(summaries))
+
+
+def _median(value: float) -> str:
     return "∞" if np.isinf(value) else f"{value:.3g}"
 
 
+def _setting(
+    size: Size,
+    samples: Samples,
+    finals: Mapping[str, np.ndarray],
+    central: np.ndarray,
+    bounds: Mapping[str, tuple[float, float]],
+) -> Section:
+    n_teams = int(np.unique(samples.team).size)
+    trained_g = ", ".join(f"{SHORT_NAMES[r]}-trained {np.mean(v):.2f}" for r, v in finals.items())
+    poi, rover = bounds["poi_sensor"], bounds["rover_sensor"]
+    low_q, high_q = CENTRAL_QUANTILES
+    return Section(
+        "Setting",
+        [
+            f"- preset `{PRESET}` (the document's Fig. 4 layout), full observability for the "
+            f"rollouts; D(PO) at a communication radius of {size.communication_radius:g} "
+            "(the document's setting for Figs. 9–10)",
+            f"- teams: {size.seeds} CCEA champions per training reward "
+            f"({', '.join(SHORT_NAMES[r] for r in TRAIN_REWARDS)}; population {size.population}, "
+            f"{size.generations} generations; mean final G: {trained_g}) and "
+            f"{size.untrained_teams} untrained teams (random networks): {n_teams} teams",
+            f"- {size.samples_per_team} sampled states per team "
+            f"({samples.team.size} in all), each with {size.perturbations} own and "
+            f"{size.perturbations} others' open-loop perturbations (uniform random actions from "
+            "the perturbed step on); the same states for every reward",
+            f"- central region of the Fig. 9 plane (fixed before the run): summed POI sensor in "
+            f"[{poi[0]:.3g}, {poi[1]:.3g}] and summed rover sensor in [{rover[0]:.3g}, "
+            f"{rover[1]:.3g}] — the {low_q:.0%}–{high_q:.0%} quantiles of each over all sampled "
+            f"states: {int(central.sum())} of {central.size} states",
+            f"- changes below {samples.tolerance:g} count as 0; every interval resamples teams "
+            "(a team's states are not independent), within each source",
+        ],
+    )
+
+
+def _per_reward(samples: Samples, summaries: Mapping[str, dict[str, Any]]) -> Section:
+    lines = [
+        "| reward | mean alignment | central region | trained teams | untrained teams | "
+        "median sensitivity | pairs left out (both changes 0) | samples with L = ∞ | "
+        "samples with L undefined |",
+        "|" + " --- |" * 9,
+    ]
+    for reward in REWARDS:
+        s = summaries[reward]
+        lines.append(
+            f"| {SHORT_NAMES[reward]} | {s['mean_alignment']:.3f} | "
+            f"{s['central']['mean_alignment']:.3f} | {s['trained']['mean_alignment']:.3f} | "
+            f"{s['untrained']['mean_alignment']:.3f} | {_median(s['median_sensitivity'])} | "
+            f"{s['pairs_left_out']} of {s['pairs_left_out'] + s['pairs_counted']} | "
+            f"{s['infinite_sensitivity']} | {s['undefined_sensitivity']} |"
+        )
+    lines += [
+        "",
+        "Alignment F is the fraction of counted pairs (own perturbations) where the reward and "
+        "G change in the same direction; pairs where neither changes are left out, pairs where "
+        "only one changes count as misaligned. Sensitivity L is the mean |change| of the reward "
+        "under the rover's own perturbations over that under the others'. Differences of F are "
+        "of pooled fractions; differences of L are of the median log10 L (±∞ capped at "
+        f"±{LOG_CAP:g}). F(G) = 1 and F(D) = 1 hold by construction (open-loop perturbations "
+        "replay the other rovers, so G(z) − G(z′) = D(z) − D(z′)), and so does P's infinite L "
+        "(P ignores the other rovers): those are sanity checks, not evidence for the document.",
+    ]
+    return Section("Alignment and sensitivity per reward", lines)
+
+
+# -- figures ---------------------------------------------------------------------------------
 def binned_alignment(
     result: AlignmentResult, rows: np.ndarray, cols: np.ndarray, shape: tuple[int, int]
 ) -> np.ndarray:
@@ -598,34 +1051,56 @@ def _draw_symbols(ax: Any, signed: np.ndarray, brightness: np.ndarray) -> None:
     ax.set_yticks([])
 
 
+def _outline_centre(ax: Any, n_bins: int) -> None:
+    """Dashed outline of the central region (:data:`CENTRAL_QUANTILES`) in bin coordinates."""
+    low, high = (n_bins * q - 0.5 for q in CENTRAL_QUANTILES)
+    ax.add_patch(
+        Rectangle(
+            (low, low),
+            high - low,
+            high - low,
+            fill=False,
+            edgecolor="tab:orange",
+            linestyle="--",
+            linewidth=1.0,
+        )
+    )
+
+
 def figure_state_space(
-    results: dict[str, AlignmentResult], features: dict[str, np.ndarray], n_bins: int, path: Path
+    results: Mapping[str, AlignmentResult],
+    features: Mapping[str, np.ndarray],
+    n_bins: int,
+    path: Path,
 ) -> Path:
     """Seed Fig. 9: per reward, alignment and sensitivity binned by "more POIs" × "more rovers".
 
     Bins are equal-count bins of the rover's summed POI sensor (x) and rover sensor (y) at the
-    perturbed step. Alignment: ``+`` when F > ½, brightness ``|F − ½| / ½``; sensitivity:
-    ``+`` when L > 1, brightness ``min(|log10 L|, 2) / 2``.
+    perturbed step; the dashed box is the central region of the claims. Alignment: ``+`` when
+    F > ½, brightness ``|F − ½| / ½``; sensitivity: ``+`` when L > 1, brightness
+    ``min(|log10 L|, 2) / 2``.
     """
     cols = quantile_bins(features["poi_sensor"], n_bins)
     rows = quantile_bins(features["rover_sensor"], n_bins)
     shape = (n_bins, n_bins)
-    fig, grid = _subplots(len(results), 2, (5.2, 2.4 * len(results)))
+    fig, grid_axes = _subplots(len(results), 2, (5.2, 2.4 * len(results)))
     for index, (reward, result) in enumerate(results.items()):
         alignment = binned_alignment(result, rows, cols, shape)
         logs = binned_log_sensitivity(result, rows, cols, shape)
-        _draw_symbols(grid[index, 0], alignment - 0.5, np.abs(alignment - 0.5) / 0.5)
-        _draw_symbols(grid[index, 1], logs, np.minimum(np.abs(logs), FIG9_CAP) / FIG9_CAP)
-        grid[index, 0].set_ylabel(f"{SHORT_NAMES[reward]}\nmore rovers →")
+        _draw_symbols(grid_axes[index, 0], alignment - 0.5, np.abs(alignment - 0.5) / 0.5)
+        _draw_symbols(grid_axes[index, 1], logs, np.minimum(np.abs(logs), FIG9_CAP) / FIG9_CAP)
+        for column in range(2):
+            _outline_centre(grid_axes[index, column], n_bins)
+        grid_axes[index, 0].set_ylabel(f"{SHORT_NAMES[reward]}\nmore rovers →")
     for column, title in enumerate(("alignment", "sensitivity")):
-        grid[0, column].set_title(title)
-        grid[-1, column].set_xlabel("more POIs →")
+        grid_axes[0, column].set_title(title)
+        grid_axes[-1, column].set_xlabel("more POIs →")
     return save_figure(fig, path)
 
 
 def figure_plane(
-    results: dict[str, AlignmentResult],
-    features: dict[str, np.ndarray],
+    results: Mapping[str, AlignmentResult],
+    features: Mapping[str, np.ndarray],
     n_bins: int,
     params: RoverParams,
     path: Path,
@@ -637,14 +1112,13 @@ def figure_plane(
     shape = (n_bins, n_bins)
     poi_positions = np.asarray(params.poi_positions)
     poi_values = np.asarray(params.poi_values)
-    fig, grid = _subplots(1, len(results), (3.0 * len(results), 3.2))
-    axes = grid[0]
+    fig, grid_axes = _subplots(1, len(results), (3.0 * len(results), 3.2))
+    axes = grid_axes[0]
     for ax, (reward, result) in zip(axes, results.items(), strict=True):
         alignment = binned_alignment(result, rows, cols, shape)
         _draw_symbols(ax, alignment - 0.5, np.abs(alignment - 0.5) / 0.5)
-        scale = n_bins / width
         ax.scatter(
-            poi_positions[:, 0] * scale - 0.5,
+            poi_positions[:, 0] * n_bins / width - 0.5,
             poi_positions[:, 1] * n_bins / height - 0.5,
             s=12 + 12 * poi_values,
             facecolors="none",
@@ -658,233 +1132,10 @@ def figure_plane(
     return save_figure(fig, path)
 
 
-# -- the run ---------------------------------------------------------------------------------
-def run(
-    size_name: str = "quick",
-    out_root: str | Path = "runs",
-    *,
-    progress: bool = True,
-    command: list[str] | None = None,
-    backend: str = "inprocess",
-    workers: int | None = None,
-    run_dir: str | Path | None = None,
-) -> Outcome:
-    """Run the reproduction at ``size_name`` and write ``<out_root>/rover-alignment/<timestamp>/``.
-
-    ``run_dir`` continues an earlier run folder instead (finished cells are not rerun).
-    """
-    size, folder, info = begin_run(
-        NAME, SIZES, size_name, out_root, run_dir=run_dir, command=command, backend=backend
-    )
-    train = training_cells(size)
-    config: dict[str, Any] = {
-        "name": NAME,
-        "size": size_name,
-        "settings": asdict(size),
-        "provenance": info,
-    }
-    write_text_atomic(folder / "config.json", json.dumps(config, indent=2))
-    started = time.perf_counter()
-    trained = run_grid(train, folder, backend=backend, workers=workers, progress=progress)
-    collect_policies(folder, train, trained)
-    policies = [str((cell_dir(folder, c.key) / trained[c.key]["policy"]).resolve()) for c in train]
-    estimate = estimation_cells(size, policies)
-    estimates = run_grid(estimate, folder, backend=backend, workers=workers, progress=progress)
-    elapsed = time.perf_counter() - started
-    config["cells"] = [c.to_json() for c in train + estimate]
-    write_text_atomic(folder / "config.json", json.dumps(config, indent=2))
-
-    results: dict[str, AlignmentResult] = {}
-    features: dict[str, np.ndarray] = {}
-    sources = np.zeros(0)
-    for cell in estimate:
-        reward = cell.kwargs["reward"]
-        summary = estimates[cell.key]
-        with np.load(cell_dir(folder, cell.key) / summary["samples_file"]) as stored:
-            results[reward] = summarize(
-                stored["aligned"],
-                stored["counted"],
-                stored["left_out"],
-                stored["self_change"],
-                stored["others_change"],
-                summary["tolerance"],
-            )
-            features = {name: stored["features"][:, i] for i, name in enumerate(FEATURES)}
-            sources = stored["source"]
-    _, params = make("rover-v0", PRESET)
-    claims = claims_table(results, features, float(params.world_width))
-    _write_results(folder, results, features, sources, estimates, estimate, claims)
-    fig_dir = folder / "figures"
-    figures = {
-        "Fig. 9: alignment and sensitivity over more POIs × more rovers": figure_state_space(
-            results, features, size.feature_bins, fig_dir / "fig9_state_space.png"
-        ),
-        "Fig. 10: alignment in the x–y plane": figure_plane(
-            results, features, size.xy_bins, params, fig_dir / "fig10_plane.png"
-        ),
-    }
-    finals = {c.kwargs["reward"]: trained[c.key]["final_G"] for c in train}
-    report = _report(
-        info,
-        size_name,
-        size,
-        results,
-        estimates,
-        estimate,
-        claims,
-        figures,
-        folder,
-        finals,
-        elapsed,
-    )
-    write_text_atomic(folder / "report.md", report)
-    return Outcome(folder, results, features, claims)
-
-
-def _write_results(
-    run_dir: Path,
-    results: dict[str, AlignmentResult],
-    features: dict[str, np.ndarray],
-    sources: np.ndarray,
-    estimates: dict[str, Any],
-    cells: list[Cell],
-    claims: list[dict[str, Any]],
-) -> None:
-    out = run_dir / "results"
-    header = ["reward", "sample", "source", *FEATURES]
-    header += ["aligned", "counted", "left_out", "self_change", "others_change", "sensitivity"]
-    write_csv(
-        out / "samples.csv",
-        header,
-        [
-            [
-                reward,
-                s,
-                str(sources[s]),
-                *(float(features[f][s]) for f in FEATURES),
-                int(res.aligned[s]),
-                int(res.counted[s]),
-                int(res.left_out[s]),
-                float(res.self_change[s]),
-                float(res.others_change[s]),
-                float(res.sensitivity[s]),
-            ]
-            for reward, res in results.items()
-            for s in range(res.aligned.shape[0])
-        ],
-    )
-    summary = {c.kwargs["reward"]: estimates[c.key] for c in cells}
-    write_text_atomic(out / "summary.json", json.dumps(summary, indent=2))
-    write_text_atomic(out / "claims.json", json.dumps(claims, indent=2))
-
-
-def _report(
-    info: dict[str, Any],
-    size_name: str,
-    size: Size,
-    results: dict[str, AlignmentResult],
-    estimates: dict[str, Any],
-    cells: list[Cell],
-    claims: list[dict[str, Any]],
-    figures: dict[str, Path],
-    run_dir: Path,
-    finals: dict[str, list[float]],
-    elapsed: float,
-) -> str:
-    n_teams = size.seeds * len(TRAIN_REWARDS) + size.untrained_teams
-    lines = [f"# {NAME} — alignment and sensitivity of P, G, D and D(PO) ({size_name})", ""]
-    lines.append(provenance_markdown(info))
-    trained_g = ", ".join(f"{SHORT_NAMES[r]}-trained {np.mean(v):.2f}" for r, v in finals.items())
-    lines += [
-        "## Setting",
-        "",
-        f"- preset `{PRESET}` (the document's Fig. 4 layout), full observability for the "
-        f"rollouts; D(PO) at a communication radius of {size.communication_radius:g} "
-        "(the document's setting for Figs. 9–10)",
-        f"- teams: {size.seeds} CCEA champions per training reward "
-        f"({', '.join(SHORT_NAMES[r] for r in TRAIN_REWARDS)}; population {size.population}, "
-        f"{size.generations} generations; mean final G: {trained_g}) and "
-        f"{size.untrained_teams} untrained teams (random networks): {n_teams} teams",
-        f"- {size.samples_per_team} sampled states per team "
-        f"({n_teams * size.samples_per_team} in all), each with {size.perturbations} own and "
-        f"{size.perturbations} others' open-loop perturbations (uniform random actions from the "
-        "perturbed step on); the same states for every reward",
-        f"- changes below {DEFAULT_TOLERANCE:g} count as 0; wall-clock of this call "
-        f"{elapsed:.1f} s (cells finished earlier are not rerun)",
-        "",
-        "## Alignment and sensitivity per reward",
-        "",
-    ]
-    rows = []
-    for cell in cells:
-        reward = cell.kwargs["reward"]
-        s = estimates[cell.key]
-        res = results[reward]
-        rows.append(
-            [
-                SHORT_NAMES[reward],
-                f"{s['mean_alignment']:.3f}",
-                f"{s['trained']['mean_alignment']:.3f}",
-                f"{s['untrained']['mean_alignment']:.3f}",
-                _median(res),
-                f"{s['pairs_left_out']} of {s['pairs_left_out'] + s['pairs_counted']}",
-                f"{s['infinite_sensitivity']}",
-                f"{s['undefined_sensitivity']}",
-            ]
-        )
-    lines += markdown_table(
-        [
-            "reward",
-            "mean alignment",
-            "trained teams",
-            "untrained teams",
-            "median sensitivity",
-            "pairs left out (both changes 0)",
-            "samples with L = ∞",
-            "samples with L undefined",
-        ],
-        rows,
-    )
-    lines += ["", "## Claims: the document reports / we measured", ""]
-    lines += markdown_table(
-        ["claim", "the document reports", "we measured", "difference (95 % CI)", "holds"],
-        [
-            [
-                row["claim"],
-                row["document"],
-                row["measured"],
-                format_ci(row["mean_difference"], row["ci_low"], row["ci_high"]),
-                "yes" if row["holds"] else "no",
-            ]
-            for row in claims
-        ],
-    )
-    lines += [
-        "",
-        "Alignment F is the fraction of counted pairs (own perturbations) where the reward and "
-        "G change in the same direction; pairs where neither changes are left out, pairs where "
-        "only one changes count as misaligned. Sensitivity L is the mean |change| of the reward "
-        "under the rover's own perturbations over that under the others'. Differences of F are "
-        "of pooled fractions; differences of L are of the median log10 L (±∞ capped at "
-        f"±{LOG_CAP:g}); intervals are 95 % bootstraps over the sampled states (every reward "
-        "sees the same states, so they are paired). F(G) = 1 and F(D) = 1 hold exactly or not "
-        "at all (no interval).",
-        "",
-    ]
-    lines += ["## Figures", "", *figures_markdown(figures, run_dir)]
-    lines += [
-        "Fig. 9 bins the sampled states by the rover's summed POI sensor (x, equal-count bins) "
-        "and summed rover sensor (y); a `+` marks F > ½ (alignment) or L > 1 (sensitivity), a "
-        "`−` the opposite, brighter further from ½ or from L = 1. Fig. 10 bins by the rover's "
-        "position; POIs are green circles sized by value.",
-        "",
-        "## Files",
-        "",
-        "- `config.json` — settings, cells and provenance",
-        "- `results/samples.csv` (every sampled state and reward), `results/summary.json`, "
-        "`results/claims.json`; `results/<cell>.json` — the runner's per-cell results",
-        "- `cells/<cell>/` — training curves, policies and `samples.npz`; `policies/` — the "
-        "trained teams the states came from",
-        "",
-    ]
-    return "\n".join(lines)
+REPRODUCTION: Reproduction[Size] = Reproduction(
+    name=NAME,
+    title="alignment and sensitivity of P, G, D and D(PO)",
+    sizes=SIZES,
+    cells=grid,
+    analyse=analyse,
+)
