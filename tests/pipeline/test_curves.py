@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
 from flax import struct
@@ -9,7 +10,12 @@ from flax import struct
 from pipeline.tiny import corridor_a2c
 from spacemarl.algos.api import EpisodeMetrics, Metrics
 from spacemarl.pipeline import learning_curves, train
-from spacemarl.pipeline.curves import backfill_unfinished, block_ends, block_means
+from spacemarl.pipeline.curves import (
+    backfill_unfinished,
+    block_ends,
+    block_means,
+    repeat_unmeasured,
+)
 
 
 def test_block_means_by_hand() -> None:
@@ -99,3 +105,29 @@ def test_backfill_unfinished_by_hand() -> None:
     np.testing.assert_array_equal(out[2], 0.0)  # never measured: keeps its zeros
     with pytest.raises(ValueError, match=r"\(seeds, points\)"):
         backfill_unfinished([1.0, 2.0], [1, 1])
+
+
+def test_a_block_without_finished_episodes_repeats_the_previous_point() -> None:
+    # one seed, 6 updates, log_every 2; updates 3-4 finish nothing and (by the metrics'
+    # convention) repeat update 2's mean 4. Block 1: (2 + 4) / 2 = 3; block 2 measured nothing
+    # and repeats block 1's 3 (not update 2's 4); block 3: (2·1 + 0·1) / 2 = 1
+    returns = np.array([[2.0, 4.0, 4.0, 4.0, 1.0, 1.0]])
+    metrics = Metrics(
+        episodes=EpisodeMetrics(
+            returns=jnp.asarray(returns[..., None]),
+            lengths=jnp.asarray(returns),
+            finished=jnp.array([[1, 1, 0, 0, 2, 0]]),
+            info=_Info(objective=returns, captured=returns[..., None]),
+        ),
+        learner=_Learner(loss=returns, fitness=returns[..., None]),
+    )
+    curves = learning_curves(metrics, 2)
+    assert curves["episodes"]["finished"] == [[2, 0, 2]]
+    np.testing.assert_allclose(curves["episodes"]["returns"], [[3.0, 3.0, 1.0]])
+    np.testing.assert_allclose(curves["episodes"]["info"]["objective"], [[3.0, 3.0, 1.0]])
+    np.testing.assert_allclose(curves["learner"]["loss"], [[3.0, 4.0, 1.0]])  # plain means
+    # before a seed's first finished episode the zeros stay (backfill_unfinished fills them)
+    points = np.array([[0.0, 0.0, 5.0, 9.0]])
+    np.testing.assert_array_equal(
+        repeat_unmeasured(points, np.array([[0, 0, 1, 0]])), [[0, 0, 5, 5]]
+    )

@@ -8,8 +8,8 @@ update, and how many did) beside its own diagnostics. A curve point summarises o
 - episode quantities (``returns`` — averaged over agents —, ``lengths`` and every ``info``
   field — averaged over any agent axis) are the mean over the *episodes* that finished in the
   block: each update's mean weighted by its ``finished`` count. A block in which no episode
-  finished takes the plain mean of its updates, which by the metrics' convention repeat the
-  last update in which some did;
+  finished repeats the previous block's point (the last measured one; zeros before a seed's
+  first finished episode, see :func:`backfill_unfinished`);
 - ``finished`` is the number of episodes that finished in the block;
 - every learner diagnostic is the plain mean over the block's updates (per-agent diagnostics
   averaged over agents first).
@@ -80,7 +80,8 @@ def learning_curves(metrics: Metrics, log_every: int) -> dict[str, Any]:
     counts = block_means(finished, log_every) * _block_sizes(updates, log_every)[None, :]
 
     def weighted(leaf: Any) -> list[Any]:
-        return block_means(_per_update(leaf), log_every, finished).tolist()
+        points = block_means(_per_update(leaf), log_every, finished)
+        return repeat_unmeasured(points, counts).tolist()
 
     return {
         "log_every": log_every,
@@ -96,6 +97,21 @@ def learning_curves(metrics: Metrics, log_every: int) -> dict[str, Any]:
             for name, leaf in info_fields(metrics.learner).items()
         },
     }
+
+
+def repeat_unmeasured(points: np.ndarray, finished: np.ndarray) -> np.ndarray:
+    """``(S, P)`` curve points where each block without a finished episode repeats the previous
+    block's point (the last measured one), not the last single update's mean.
+
+    Args:
+        points: ``(S, P)`` block means (:func:`block_means` weighted by episodes finished).
+        finished: ``(S, P)`` episodes finished in each block.
+    """
+    measured = np.asarray(finished) > 0
+    # index of the last measured block at or before each block (0 before the first: the
+    # metrics' zeros)
+    index = np.where(measured, np.arange(points.shape[1])[None, :], 0)
+    return np.take_along_axis(points, np.maximum.accumulate(index, axis=1), axis=1)
 
 
 def backfill_unfinished(values: Any, finished: Any) -> np.ndarray:
