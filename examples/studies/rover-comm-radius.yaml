@@ -13,13 +13,21 @@ overrides:
   max_steps: 30
 rewards: [global, difference]
 algorithm: ccea
+# CCEA's own champion curve uses the same fixed episodes as the final evaluation
+config: {population_size: 40, eval_episodes: 8}
+score: objective
 seeds: 10
-generations: 600
-population: 40
+updates: 600
 chunk: 50
 eval_episodes: 8
 seed: 0
 sizes:
-  smoke: {seeds: 2, generations: 4, population: 6, chunk: 2, eval_episodes: 2}
-  quick: {seeds: 8, generations: 150, population: 20, chunk: 25, eval_episodes: 4}
-  full: {seeds: 30, generations: 3000, population: 50, chunk: 100, eval_episodes: 16}
+  smoke:
+    {seeds: 2, updates: 4, chunk: 2, eval_episodes: 2,
+     config: {population_size: 6, eval_episodes: 2}}
+  quick:
+    {seeds: 8, updates: 150, chunk: 25, eval_episodes: 4,
+     config: {population_size: 20, eval_episodes: 4}}
+  full:
+    {seeds: 30, updates: 3000, chunk: 100, eval_episodes: 16,
+     config: {population_size: 50, eval_episodes: 16}}

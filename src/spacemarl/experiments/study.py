@@ -1,45 +1,62 @@
-"""``spacemarl study SPEC``: run any grid from a small YAML or Python spec and write a report.
+"""``spacemarl study SPEC``: run any grid of any learner on any registered environment.
 
-A spec names an environment, its preset(s), a full-factorial grid of environment settings (the
-names ``spacemarl train --set`` takes), the reward structures, the learner and its sizes::
+A spec names an environment, its preset(s), a full-factorial grid of settings, an optional
+axis of reward settings, the learner and its config, the run sizes, and per-size changes::
 
     name: rover-comm-radius
     env: rover-v0
     presets: [paper-fig4]
-    grid: {communication_radius: [2, 5, 10, 40]}
-    overrides: {max_steps: 30}
-    rewards: [global, difference]
-    algorithm: ccea
+    grid: {communication_radius: [2, 5, 10, 40]}   # environment settings (spacemarl train --set)
+    overrides: {max_steps: 30}                      # fixed environment settings
+    rewards: [global, difference]                   # optional: an axis over the env's `reward`
+    algorithm: ccea                                 # any registered learner
+    config: {population_size: 20}                   # its config fields
     seeds: 8
-    generations: 150
-    population: 20
-    sizes: {smoke: {seeds: 2, generations: 4, population: 6}}
+    updates: 150
+    chunk: 25
+    eval_episodes: 4
+    sizes: {smoke: {seeds: 2, updates: 4, config: {population_size: 6}}}
 
-A Python spec is a file that defines a dict ``STUDY`` with the same keys. Every preset × grid
-point × reward is one runner cell (:func:`spacemarl.experiments.cells.train_cell`: its seeds
-vmapped, the champion teams evaluated on the learner's fixed evaluation episodes, the policies
-saved under ``cells/<key>/policies/``). The study writes ``<out>/<name>/<timestamp>/`` with
-``config.json`` (spec, cells, provenance), ``results/`` (one JSON per cell from the runner,
-``summary.csv``, ``final_G.csv``), ``figures/`` and ``report.md``; running it again with
-``resume=`` that folder skips the finished cells.
+Grid names are environment settings, or ``config.<field>`` for a learner setting
+(``config.learning_rate: [1e-3, 3e-4]``). A Python spec is a file that defines a dict ``STUDY``
+with the same keys. Every preset × grid point × reward is one runner cell
+(:func:`spacemarl.pipeline.cell.run_cell`: its seeds vmapped, every seed's greedy policy
+evaluated on the same fixed evaluation episodes, the policies saved under
+``cells/<key>/policies/``). A cell's score is ``score`` — ``return`` or an ``info`` field of the
+environment; by default the system objective ``objective`` where the environment reports one,
+else the return. The study writes ``<out>/<name>/<timestamp>/`` with ``config.json`` (spec,
+cells, provenance), ``results/`` (one JSON per cell from the runner, ``summary.csv``,
+``final_scores.csv``), ``figures/`` and ``report.md``; running it again with ``resume=`` that
+folder skips the finished cells.
+
+Migrated from the CCEA-only spec (before the pipeline): ``generations`` is now ``updates``,
+``population`` is ``config.population_size``, ``ccea: {...}`` is ``config: {...}``; the old
+keys are refused with that hint.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 import math
 import re
 import runpy
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+import jax
 import numpy as np
 import yaml
 
-from spacemarl.algos.ccea import CCEAConfig
+from spacemarl.algos.api import (
+    algorithm_spec,
+    make_algorithm,
+    make_config,
+    registered_algorithms,
+)
 from spacemarl.analysis import plots
 from spacemarl.analysis.provenance import provenance, provenance_markdown
 from spacemarl.analysis.report import (
@@ -51,25 +68,27 @@ from spacemarl.analysis.report import (
 )
 from spacemarl.core.registry import make, registered
 from spacemarl.credit.structures import SHORT_NAMES
-from spacemarl.experiments.cells import training_cell
-from spacemarl.experiments.training import TrainSpec
+from spacemarl.pipeline.cell import spec_cell
+from spacemarl.pipeline.evaluate import RETURN, info_fields
+from spacemarl.pipeline.spec import RunSpec
 from spacemarl.runner import BACKENDS, Cell, run_grid
 from spacemarl.storage import write_text_atomic
 
 SIZES: tuple[str, ...] = ("smoke", "quick", "medium", "full")
-ALGORITHMS: tuple[str, ...] = ("ccea",)
-# The learner settings a spec (and each ``sizes`` entry) may set.
+CONFIG_PREFIX = "config."
+# The run settings a spec (and each ``sizes`` entry) may set, with their allowed ranges.
 SCALARS: dict[str, tuple[int, int]] = {
     "seeds": (1, 100_000),
-    "generations": (1, 10_000_000),
-    "population": (2, 100_000),
-    "chunk": (1, 10_000_000),
+    "updates": (1, 10**12),
+    "chunk": (1, 10**12),
+    "log_every": (1, 10**12),
     "eval_episodes": (1, 10_000),
+    "eval_seed": (0, 2**31 - 1),
     "seed": (0, 2**31 - 1),
 }
 # ``smoke`` must take seconds whatever the spec says; a spec's own ``sizes.smoke`` wins.
 SIZE_DEFAULTS: dict[str, dict[str, int]] = {
-    "smoke": {"seeds": 2, "generations": 4, "population": 6, "chunk": 2, "eval_episodes": 2},
+    "smoke": {"seeds": 2, "updates": 4, "chunk": 2, "eval_episodes": 2},
 }
 KEYS: tuple[str, ...] = (
     "name",
@@ -81,10 +100,17 @@ KEYS: tuple[str, ...] = (
     "overrides",
     "rewards",
     "algorithm",
-    "ccea",
+    "config",
+    "score",
     "sizes",
     *SCALARS,
 )
+# keys of the CCEA-only spec, refused with the new spelling
+RENAMED: dict[str, str] = {
+    "generations": "updates",
+    "population": "config.population_size",
+    "ccea": "config",
+}
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")
 
 
@@ -94,33 +120,41 @@ class StudySpecError(ValueError):
 
 @dataclass(frozen=True)
 class StudySpec:
-    """A validated study: the grid, the learner settings, and per-size overrides."""
+    """A validated study: the grid, the learner and its config, the run settings, the sizes.
+
+    ``rewards`` empty: no reward axis (each environment's preset reward). ``score`` ``None``:
+    ``objective`` where the environment reports one, else ``return``.
+    """
 
     name: str
     env: str = "rover-v0"
     presets: tuple[str | None, ...] = (None,)
     grid: dict[str, list[Any]] = field(default_factory=dict)
     overrides: dict[str, Any] = field(default_factory=dict)
-    rewards: tuple[str, ...] = ("global", "difference")
+    rewards: tuple[str, ...] = ()
     algorithm: str = "ccea"
-    ccea: dict[str, Any] = field(default_factory=dict)
+    config: dict[str, Any] = field(default_factory=dict)
+    score: str | None = None
     seeds: int = 4
-    generations: int = 100
-    population: int = 20
+    updates: int = 100
     chunk: int = 25
+    log_every: int = 1
     eval_episodes: int = 4
+    eval_seed: int = 1234
     seed: int = 0
-    sizes: dict[str, dict[str, int]] = field(default_factory=dict)
+    sizes: dict[str, dict[str, Any]] = field(default_factory=dict)
     description: str = ""
 
     def at_size(self, size: str | None) -> StudySpec:
-        """This spec with the learner settings of ``size`` (``None``: as written)."""
+        """This spec with the settings of ``size`` (``None``: as written); a size's ``config``
+        is merged over the spec's."""
         if size is None:
             return self
         if size not in SIZES:
             raise StudySpecError(f"size = {size!r} is not allowed; expected one of {SIZES}")
         settings: dict[str, Any] = {**SIZE_DEFAULTS.get(size, {}), **self.sizes.get(size, {})}
-        return replace(self, **settings)
+        config = {**self.config, **settings.pop("config", {})}
+        return replace(self, **settings, config=config)
 
     def points(self) -> list[dict[str, Any]]:
         """Every grid point (full factorial, in the spec's order) as ``{name: value}``."""
@@ -130,32 +164,48 @@ class StudySpec:
             for values in itertools.product(*(self.grid[n] for n in names))
         ]
 
-    def config(self) -> CCEAConfig:
-        """The learner settings of every cell."""
-        return CCEAConfig(
-            population_size=self.population, eval_episodes=self.eval_episodes, **self.ccea
+    def run_spec(self, preset: str | None, point: Mapping[str, Any], reward: str | None) -> RunSpec:
+        """The :class:`RunSpec` of one cell."""
+        config = {**self.config}
+        overrides = {**self.overrides}
+        for key, value in point.items():
+            if key.startswith(CONFIG_PREFIX):
+                config[key[len(CONFIG_PREFIX) :]] = value
+            else:
+                overrides[key] = value
+        if reward is not None:
+            overrides["reward"] = reward
+        return RunSpec(
+            env_id=self.env,
+            algo=self.algorithm,
+            preset=preset,
+            overrides=overrides,
+            config=config,
+            seeds=self.seeds,
+            updates=self.updates,
+            chunk=min(self.chunk, self.updates),
+            log_every=self.log_every,
+            seed=self.seed,
+            eval_episodes=self.eval_episodes,
+            eval_seed=self.eval_seed,
         )
 
     def cells(self) -> list[tuple[Cell, dict[str, Any]]]:
-        """Every cell with its labels ``{"preset", "reward", <grid names>…}``, in grid order."""
+        """Every cell with its labels ``{"preset", <grid names>…, "reward"}``, in grid order."""
         out = []
-        config = self.config()
         for preset in self.presets:
             for point in self.points():
-                for reward in self.rewards:
-                    spec = TrainSpec(
-                        env_id=self.env,
-                        preset=preset,
-                        overrides={**self.overrides, **point, "reward": reward},
-                        config=config,
-                        seeds=self.seeds,
-                        generations=self.generations,
-                        chunk=min(self.chunk, self.generations),
-                        seed=self.seed,
-                    )
-                    labels = {"preset": preset or "default", **point, "reward": reward}
-                    out.append((training_cell(cell_key(labels), spec), labels))
+                for reward in self.rewards or (None,):
+                    labels: dict[str, Any] = {"preset": preset or "default", **point}
+                    if reward is not None:
+                        labels["reward"] = reward
+                    key = cell_key(labels)
+                    out.append((spec_cell(key, self.run_spec(preset, point, reward)), labels))
         return out
+
+    def label_names(self) -> list[str]:
+        """The label columns of every table: preset, the grid names, reward (if an axis)."""
+        return ["preset", *self.grid, *(["reward"] if self.rewards else [])]
 
 
 def _value_text(value: Any) -> str:
@@ -169,11 +219,13 @@ def _value_text(value: Any) -> str:
 
 
 def cell_key(labels: Mapping[str, Any]) -> str:
-    """A file-safe key: ``<preset>-<name>=<value>,…-<reward>``."""
+    """A file-safe key: ``<preset>-<name>=<value>,…[-<reward>]``."""
     point = ",".join(
         f"{k}={_value_text(v)}" for k, v in labels.items() if k not in ("preset", "reward")
     )
-    parts = [str(labels["preset"]), *([point] if point else []), str(labels["reward"])]
+    parts = [str(labels["preset"]), *([point] if point else [])]
+    if "reward" in labels:
+        parts.append(str(labels["reward"]))
     return re.sub(r"[^A-Za-z0-9_.=+,-]", ".", "-".join(parts))
 
 
@@ -189,19 +241,34 @@ def _int(source: str, where: str, value: Any, low: int, high: int) -> int:
     return value
 
 
-def _scalars(source: str, where: str, data: Mapping[str, Any]) -> dict[str, int]:
-    out = {}
-    for key, value in data.items():
-        if key not in SCALARS:
-            raise _fail(source, f"unknown key {where}{key!r}; allowed {tuple(SCALARS)}")
-        out[key] = _int(source, f"{where}{key}", value, *SCALARS[key])
-    return out
-
-
 def _mapping(source: str, where: str, value: Any) -> dict[str, Any]:
     if not isinstance(value, Mapping) or not all(isinstance(k, str) for k in value):
         raise _fail(source, f"{where} must be a mapping of names to values, got {value!r}")
     return dict(value)
+
+
+def _refuse_renamed(source: str, where: str, keys: Any) -> None:
+    for key in keys:
+        if key in RENAMED:
+            raise _fail(
+                source,
+                f"{where}{key!r} is from the CCEA-only spec; it is now {RENAMED[key]!r}",
+            )
+
+
+def _settings(source: str, where: str, data: Mapping[str, Any], config: bool) -> dict[str, Any]:
+    """Run settings (and, in a ``sizes`` entry, ``config``) checked by name and range."""
+    _refuse_renamed(source, where, data)
+    out: dict[str, Any] = {}
+    for key, value in data.items():
+        if config and key == "config":
+            out[key] = _mapping(source, f"{where}config", value)
+        elif key in SCALARS:
+            out[key] = _int(source, f"{where}{key}", value, *SCALARS[key])
+        else:
+            allowed = (*SCALARS, *(("config",) if config else ()))
+            raise _fail(source, f"unknown key {where}{key!r}; allowed {allowed}")
+    return out
 
 
 def _names(source: str, where: str, value: Any) -> list[Any]:
@@ -220,6 +287,7 @@ def parse_spec(data: Any, source: str = "<dict>") -> StudySpec:
         StudySpecError: naming the unknown key or the bad value.
     """
     data = _mapping(source, "the spec", data)
+    _refuse_renamed(source, "", data)
     unknown = sorted(set(data) - set(KEYS))
     if unknown:
         raise _fail(source, f"unknown key {unknown[0]!r}; allowed {KEYS}")
@@ -245,25 +313,24 @@ def parse_spec(data: Any, source: str = "<dict>") -> StudySpec:
         if not isinstance(values, list) or not values:
             raise _fail(source, f"grid.{key} must be a non-empty list of values, got {values!r}")
     overrides = _mapping(source, "overrides", data.get("overrides", {}))
+    rewards = _names(source, "rewards", data["rewards"]) if "rewards" in data else []
     for where, mapping in (("grid", grid), ("overrides", overrides)):
-        if "reward" in mapping:
-            raise _fail(source, f"{where}.reward: give reward structures under 'rewards'")
+        if rewards and "reward" in mapping:
+            raise _fail(source, f"{where}.reward: the reward axis is given under 'rewards'")
     both = sorted(set(grid) & set(overrides))
     if both:
         raise _fail(source, f"{both[0]!r} is both in grid and in overrides")
-    rewards = _names(source, "rewards", data.get("rewards", ["global", "difference"]))
     algorithm = data.get("algorithm", "ccea")
-    if algorithm not in ALGORITHMS:
+    if algorithm not in registered_algorithms():
         raise _fail(
             source,
-            f"algorithm = {algorithm!r} is not supported by studies yet; expected one of "
-            f"{ALGORITHMS}",
+            f"algorithm = {algorithm!r} is not a registered learner; expected one of "
+            f"{registered_algorithms()}",
         )
-    ccea = _mapping(source, "ccea", data.get("ccea", {}))
-    allowed_ccea = {f.name for f in fields(CCEAConfig)} - {"population_size", "eval_episodes"}
-    for key in ccea:
-        if key not in allowed_ccea:
-            raise _fail(source, f"unknown key ccea.{key!r}; allowed {sorted(allowed_ccea)}")
+    config = _mapping(source, "config", data.get("config", {}))
+    score = data.get("score")
+    if score is not None and not isinstance(score, str):
+        raise _fail(source, f"score = {score!r} must be 'return' or an info field name")
     sizes = _mapping(source, "sizes", data.get("sizes", {}))
     for size in sizes:
         if size not in SIZES:
@@ -276,37 +343,72 @@ def parse_spec(data: Any, source: str = "<dict>") -> StudySpec:
         overrides=overrides,
         rewards=tuple(str(r) for r in rewards),
         algorithm=algorithm,
-        ccea=ccea,
+        config=config,
+        score=score,
         sizes={
-            size: _scalars(source, f"sizes.{size}.", _mapping(source, f"sizes.{size}", value))
+            size: _settings(
+                source, f"sizes.{size}.", _mapping(source, f"sizes.{size}", value), True
+            )
             for size, value in sizes.items()
         },
         description=str(data.get("description", "")),
-        **_scalars(source, "", {k: v for k, v in data.items() if k in SCALARS}),
+        **_settings(source, "", {k: v for k, v in data.items() if k in SCALARS}, False),
     )
     _check_settings(spec, source)
     return spec
 
 
-def _check_settings(spec: StudySpec, source: str) -> None:
-    """Build every distinct environment setting once, so a bad name or value fails up front."""
+def _check_config(spec: StudySpec, source: str, where: str, config: Mapping[str, Any]) -> None:
     try:
-        spec.config()
+        make_config(spec.algorithm, dict(config))
     except (TypeError, ValueError) as error:
-        raise _fail(source, f"ccea: {error}") from None
+        cls = algorithm_spec(spec.algorithm).cls.config_class
+        names = sorted(f.name for f in dataclasses.fields(cls))
+        raise _fail(source, f"{where}: {error} ({spec.algorithm} config fields: {names})") from None
+
+
+def _check_settings(spec: StudySpec, source: str) -> None:
+    """Build every distinct setting once, so a bad name or value fails before anything trains."""
+    _check_config(spec, source, "config", spec.config)
+    for size, settings in spec.sizes.items():
+        _check_config(
+            spec, source, f"sizes.{size}.config", {**spec.config, **settings.get("config", {})}
+        )
+    for key, values in spec.grid.items():
+        if key.startswith(CONFIG_PREFIX):
+            for i, value in enumerate(values):
+                changed = {**spec.config, key[len(CONFIG_PREFIX) :]: value}
+                _check_config(spec, source, f"grid.{key}[{i}] = {value!r}", changed)
+    env_grid = {k: v for k, v in spec.grid.items() if not k.startswith(CONFIG_PREFIX)}
     for preset in spec.presets:
-        for reward in spec.rewards:
+        for reward in spec.rewards or (None,):
+            extra = {} if reward is None else {"reward": reward}
             try:
-                make(spec.env, preset, **spec.overrides, reward=reward)
+                env, params = make(spec.env, preset, **spec.overrides, **extra)
             except (TypeError, ValueError) as error:
-                raise _fail(source, f"overrides / rewards ({reward!r}): {error}") from None
-        for key, values in spec.grid.items():
+                where = "overrides" + (f" / rewards ({reward!r})" if reward is not None else "")
+                raise _fail(source, f"{where}: {error}") from None
+            try:  # the learner's requirements (action kind, objective, …)
+                make_algorithm(spec.algorithm, env, dict(spec.config))
+            except (TypeError, ValueError) as error:
+                raise _fail(source, f"algorithm: {error}") from None
+        for key, values in env_grid.items():
             for i, value in enumerate(values):
                 try:
                     make(spec.env, preset, **{**spec.overrides, key: value})
                 except (TypeError, ValueError) as error:
                     raise _fail(source, f"grid.{key}[{i}] = {value!r}: {error}") from None
-    keys = [cell.key for cell, _ in spec.cells()]
+    if spec.score is not None and spec.score != RETURN:
+        info = jax.eval_shape(lambda k: env.reset(k, params)[1].info, jax.random.PRNGKey(0))
+        fields = sorted(info_fields(info))
+        if spec.score not in fields:
+            raise _fail(
+                source, f"score = {spec.score!r} is neither 'return' nor an info field {fields}"
+            )
+    try:
+        keys = [cell.key for cell, _ in spec.cells()]
+    except (TypeError, ValueError) as error:
+        raise _fail(source, str(error)) from None
     if len(set(keys)) != len(keys):
         raise _fail(source, "two grid points give the same cell key; make the values distinct")
 
@@ -333,11 +435,26 @@ def load_spec(path: str | Path) -> StudySpec:
 
 @dataclass
 class StudyOutcome:
-    """What a study produced."""
+    """What a study produced.
+
+    Attributes:
+        run_dir: the study folder.
+        results: cell key -> the cell's result (:func:`spacemarl.pipeline.cell.run_cell`).
+        summary: one row per cell: labels, IQM, CI, mean, n of the per-seed score.
+        score: the score's name (``return`` or an info field).
+    """
 
     run_dir: Path
-    results: dict[str, dict[str, Any]]  # cell key -> the cell's result
-    summary: list[dict[str, Any]]  # one row per cell: labels, IQM, CI, mean
+    results: dict[str, dict[str, Any]]
+    summary: list[dict[str, Any]]
+    score: str
+
+
+def cell_scores(result: Mapping[str, Any], score: str) -> np.ndarray:
+    """``(seeds,)`` per-seed score of a cell's greedy evaluation."""
+    evaluation = result["evaluation"]
+    values = evaluation["return"] if score == RETURN else evaluation["info"][score]
+    return np.asarray(values, dtype=np.float64)
 
 
 def run_study(
@@ -394,15 +511,17 @@ def run_study(
         workers=workers,
         address=address,
     )
+    first = results[cells[0][0].key]["evaluation"]
+    score = study.score or ("objective" if "objective" in first["info"] else RETURN)
     summary = []
     for cell, labels in cells:
-        final = np.asarray(results[cell.key]["final"], dtype=np.float64)
+        final = cell_scores(results[cell.key], score)
         summary.append({"cell": cell.key, **labels, **iqm_summary(final)})
-    _write_tables(run_dir, study, cells, results, summary)
-    figures = _figures(run_dir, study, cells, results)
-    report = _report(study, size, info, summary, figures, run_dir, backend)
+    _write_tables(run_dir, study, cells, results, summary, score)
+    figures = _figures(run_dir, study, cells, results, score)
+    report = _report(study, size, info, summary, figures, run_dir, backend, score)
     write_text_atomic(run_dir / "report.md", report)
-    return StudyOutcome(run_dir, results, summary)
+    return StudyOutcome(run_dir, results, summary, score)
 
 
 def _write_tables(
@@ -411,15 +530,17 @@ def _write_tables(
     cells: Sequence[tuple[Cell, dict[str, Any]]],
     results: Mapping[str, dict[str, Any]],
     summary: Sequence[dict[str, Any]],
+    score: str,
 ) -> None:
-    names = ["preset", *study.grid, "reward"]
+    names = study.label_names()
     write_csv(
         run_dir / "results" / "summary.csv",
-        ["cell", *names, "final_G_iqm", "ci_low", "ci_high", "final_G_mean", "seeds"],
+        ["cell", *names, "score", "iqm", "ci_low", "ci_high", "mean", "seeds"],
         (
             [
                 row["cell"],
                 *(_value_text(row[n]) for n in names),
+                score,
                 row["iqm"],
                 row["ci_low"],
                 row["ci_high"],
@@ -430,12 +551,12 @@ def _write_tables(
         ),
     )
     write_csv(
-        run_dir / "results" / "final_G.csv",
-        ["cell", *names, "seed", "final_G"],
+        run_dir / "results" / "final_scores.csv",
+        ["cell", *names, "seed", score],
         (
             [cell.key, *(_value_text(labels[n]) for n in names), seed, float(value)]
             for cell, labels in cells
-            for seed, value in enumerate(results[cell.key]["final"])
+            for seed, value in enumerate(cell_scores(results[cell.key], score))
         ),
     )
 
@@ -454,8 +575,9 @@ def _short_label(study: StudySpec, labels: Mapping[str, Any]) -> str:
     """``"communication_radius=2, D"`` (the preset too when the study has several)."""
     parts = [str(labels["preset"])] if len(study.presets) > 1 else []
     parts += [f"{k}={_value_text(labels[k])}" for k in study.grid]
-    parts.append(SHORT_NAMES.get(str(labels["reward"]), str(labels["reward"])))
-    return ", ".join(parts)
+    if "reward" in labels:
+        parts.append(SHORT_NAMES.get(str(labels["reward"]), str(labels["reward"])))
+    return ", ".join(parts) or str(labels["preset"])
 
 
 def _figures(
@@ -463,15 +585,16 @@ def _figures(
     study: StudySpec,
     cells: Sequence[tuple[Cell, dict[str, Any]]],
     results: Mapping[str, dict[str, Any]],
+    score: str,
 ) -> dict[str, Path]:
     fig_dir = run_dir / "figures"
-    finals = {cell.key: np.asarray(results[cell.key]["final"]) for cell, _ in cells}
+    finals = {cell.key: cell_scores(results[cell.key], score) for cell, _ in cells}
     figures = {
-        "final G per cell": plots.final_bars(
+        f"final {score} per cell": plots.final_bars(
             {_short_label(study, labels): finals[cell.key] for cell, labels in cells},
-            fig_dir / "final_G.png",
-            title=f"{study.name}: final G on the fixed evaluation episodes",
-            ylabel="system objective G",
+            fig_dir / f"final_{score}.png",
+            title=f"{study.name}: final {score} on the fixed evaluation episodes",
+            ylabel=score,
             figsize=(max(5.0, 0.6 * len(finals) + 2.0), 4.0),
         )
     }
@@ -481,22 +604,23 @@ def _figures(
         for preset in study.presets if xs is not None else ():
             label = preset or "default"
             table = {
-                reward: np.stack(
+                str(reward): np.stack(
                     [
                         finals[cell.key]
                         for cell, labels in cells
-                        if labels["preset"] == label and labels["reward"] == reward
+                        if labels["preset"] == label and labels.get("reward") == reward
                     ]
                 )
-                for reward in study.rewards
+                for reward in study.rewards or (None,)
             }
-            figures[f"final G vs {param}, {label}"] = plots.sweep_plot(
+            assert xs is not None
+            figures[f"final {score} vs {param}, {label}"] = plots.sweep_plot(
                 xs,
                 table,
-                fig_dir / f"final_G_vs_{param}_{label}.png",
-                title=f"{study.name} ({label}): final G vs {param}",
+                fig_dir / f"final_{score}_vs_{param}_{label}.png",
+                title=f"{study.name} ({label}): final {score} vs {param}",
                 xlabel=param,
-                ylabel="system objective G",
+                ylabel=score,
             )
     return figures
 
@@ -509,27 +633,30 @@ def _report(
     figures: Mapping[str, Path],
     run_dir: Path,
     backend: str,
+    score: str,
 ) -> str:
     lines = [f"# Study {study.name} ({size or 'as written'})", ""]
     lines.append(provenance_markdown(info))
     grid = ", ".join(f"`{k}` ∈ {v}" for k, v in study.grid.items()) or "none"
     presets = ", ".join(f"`{p or 'default'}`" for p in study.presets)
+    rewards = ", ".join(study.rewards) or "the presets' own"
     lines += [
         "## Setting",
         "",
         *([study.description, ""] if study.description else []),
         f"- environment `{study.env}`, presets {presets}; fixed settings {study.overrides or '{}'}",
-        f"- grid (full factorial): {grid}; rewards {', '.join(study.rewards)}",
-        f"- {study.algorithm}: {study.seeds} seeds per cell (vmapped, the same seeds in every "
-        f"cell), population {study.population} per agent, {study.generations} generations",
-        f"- evaluation: each seed's champion team on {study.eval_episodes} fixed evaluation "
-        "episodes shared by every cell",
+        f"- grid (full factorial): {grid}; rewards: {rewards}",
+        f"- learner `{study.algorithm}` with config {study.config or '{}'} (the rest: its "
+        f"defaults); {study.seeds} seeds per cell (vmapped, the same seeds in every cell), "
+        f"{study.updates} updates",
+        f"- evaluation: each seed's greedy policy on {study.eval_episodes} fixed evaluation "
+        f"episodes (seed {study.eval_seed}) shared by every cell; score: `{score}`",
         f"- {len(summary)} cells, backend `{backend}`",
         "",
-        "## Final system objective G per cell",
+        f"## Final {score} per cell",
         "",
     ]
-    names = ["preset", *study.grid, "reward"]
+    names = study.label_names()
     lines += markdown_table(
         [*names, "IQM", "95 % CI of the IQM", "mean", "seeds"],
         (
@@ -549,9 +676,10 @@ def _report(
         "## Files",
         "",
         "- `config.json` — the spec at this size, every cell and the provenance",
-        "- `results/summary.csv` (one row per cell), `results/final_G.csv` (one row per seed); "
-        "`results/<cell>.json` — the runner's per-cell results (with the training curves)",
-        "- `cells/<cell>/policies/` — each cell's champion teams (`spacemarl eval`, "
+        "- `results/summary.csv` (one row per cell), `results/final_scores.csv` (one row per "
+        "seed); `results/<cell>.json` — the runner's per-cell results (evaluation, learning "
+        "curves)",
+        "- `cells/<cell>/policies/` — each cell's trained policies (`spacemarl eval`, "
         "`spacemarl render`)",
         "",
     ]
