@@ -364,7 +364,9 @@ def _figures(
             title=f"CCEA on {PRESET} (k = 3): champion team G (IQM, 95 % CI)",
             xlabel="generation",
             ylabel="system objective G",
-            reference_lines={"90 % of G's final level (mean)": level} if level > 0 else None,
+            reference_lines={"90 % of G's final level (former definition)": level}
+            if level > 0
+            else None,
         ),
         "final G": plots.final_bars(
             {SHORT_NAMES[r]: f for r, f in finals.items()},
