@@ -7,9 +7,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import spacemarl.algos  # noqa: F401  (registers the learners)
 import spacemarl.envs  # noqa: F401  (registers the environments)
-from spacemarl.algos.api import algorithm_spec, registered_algorithms
+from spacemarl.algos.api import (  # importing spacemarl.algos registers the learners
+    algorithm_spec,
+    registered_algorithms,
+)
 from spacemarl.algos.check import check_algorithm
 
 ALL_CHECKS = (
@@ -31,6 +33,8 @@ def test_the_five_learners_are_registered() -> None:
 @pytest.mark.parametrize("name", registered_algorithms())
 def test_check_algorithm(name: str) -> None:
     report = check_algorithm(name)
+    for result in report.known_answers:  # shown with `pytest -rP`: the numbers the docs quote
+        print(f"{name}: {result.known_answer.env_id} scores {result.scores.round(3).tolist()}")
     assert report.checks == ALL_CHECKS
     known = algorithm_spec(name).known_answers
     assert len(report.known_answers) == len(known) >= 1
