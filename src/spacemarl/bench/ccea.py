@@ -21,7 +21,9 @@ seeds) and where a generation's time goes, by timing the same number of episodes
   policy;
 - ``generation``: the whole generation (rollouts, credit, selection, mutation).
 
-``policy = rollouts − env`` and ``learner = generation − rollouts``. A generation's episodes
+``policy = rollouts − env`` and ``learner = generation − rollouts``, each as a fraction of the
+generation (negative differences, which a busy machine can produce, are shown as 0). The
+three are timed in rounds, one call of each per round. A generation's episodes
 are counted, not assumed: the timed call is traced with the learner built on a
 :class:`~spacemarl.bench.steps.StepCounter`, and the team env-steps in it, divided by the time
 limit (an episode runner scans all ``max_steps`` steps), are its episodes (the population's
@@ -53,6 +55,7 @@ from spacemarl.bench.common import (
     positive_int,
     ratio,
     save_result,
+    time_interleaved,
     time_jitted,
 )
 from spacemarl.bench.steps import count_steps
@@ -246,8 +249,6 @@ def bench_ccea(
     def run(states: Any) -> Any:
         return jax.vmap(lambda s: algo.run(s, generations))(states)
 
-    generation = time_jitted(run, state_for, repeats)
-
     def counted_call(counter: Any) -> Any:
         from spacemarl.algos.api import make_algorithm
 
@@ -258,10 +259,10 @@ def bench_ccea(
     steps_per_generation = steps / (generations * seeds)
     episodes_per_generation = steps_per_generation / env.max_steps
     total_episodes = episodes_per_generation * generations * seeds
-    generation_s = generation.median_s
 
-    split = None
-    seconds = {"generations": generation_s}
+    parts: dict[str, tuple[Callable[[Any], Any], Callable[[int], Any]]] = {
+        "generations": (run, state_for)
+    }
     if time_split:
         per_call = round(episodes_per_generation * seeds)
 
@@ -277,9 +278,16 @@ def bench_ccea(
 
             return scan
 
-        rollout_s = time_jitted(rollouts(True), jax.random.PRNGKey, repeats).median_s
-        env_s = time_jitted(rollouts(False), jax.random.PRNGKey, repeats).median_s
-        seconds |= {"rollouts": rollout_s, "env": env_s}
+        parts |= {
+            "rollouts": (rollouts(True), jax.random.PRNGKey),
+            "env": (rollouts(False), jax.random.PRNGKey),
+        }
+    timings = time_interleaved(parts, repeats)
+    seconds = {name: timing.median_s for name, timing in timings.items()}
+    generation_s = seconds["generations"]
+    split = None
+    if time_split:
+        rollout_s, env_s = seconds["rollouts"], seconds["env"]
         split = {
             "env": env_s / generation_s,
             "policy": max(rollout_s - env_s, 0.0) / generation_s,
@@ -303,7 +311,7 @@ def bench_ccea(
         "generations_per_s": generations * seeds / generation_s,
         "episodes_per_s": total_episodes / generation_s,
         "seconds": seconds,
-        "compile_s": generation.compile_s,
+        "compile_s": timings["generations"].compile_s,
         "time_split": split,
         "machine": machine_header(),
     }

@@ -3,7 +3,9 @@
 Timing protocol shared by the learner benchmarks (:func:`time_jitted`): the function is
 lowered and compiled ahead of time (``compile_s``), called once (``first_call_s``: the first
 execution, which may still pay one-off costs), then called ``repeats`` more times, each call
-ending in ``block_until_ready``; the reported figure is the median of those calls.
+ending in ``block_until_ready``; the reported figure is the median of those calls. Parts of a
+time split are timed in rounds (:func:`time_interleaved`), so that a change of the machine's
+load falls on all of them alike.
 """
 
 from __future__ import annotations
@@ -135,24 +137,49 @@ def time_jitted(
     Returns:
         :class:`Timing`.
     """
+    return time_interleaved({"fn": (fn, arg_for)}, repeats, chain)["fn"]
+
+
+def time_interleaved(
+    parts: Mapping[str, tuple[Callable[..., Any], Callable[[int], Any]]],
+    repeats: int,
+    chain: bool = False,
+) -> dict[str, Timing]:
+    """:func:`time_jitted` of several functions whose times are compared with each other.
+
+    Every part is compiled and called once first; then the timed calls go round the parts,
+    ``repeats`` rounds, so that a change of the machine's load falls on all parts alike
+    rather than on whichever was timed last.
+
+    Args:
+        parts: ``{name: (fn, arg_for)}`` as for :func:`time_jitted`.
+        repeats: timed calls of each part (≥ 1).
+        chain: as for :func:`time_jitted`, for every part.
+
+    Returns:
+        ``{name: Timing}``.
+    """
     import jax
 
-    if repeats < 1:
-        raise ValueError(f"time_jitted: repeats = {repeats} must be ≥ 1")
-    arg = arg_for(0)
-    t0 = time.perf_counter()
-    compiled = jax.jit(fn).lower(arg).compile()
-    compile_s = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    out = jax.block_until_ready(compiled(arg))
-    first = time.perf_counter() - t0
-    seconds = []
-    for r in range(repeats):
-        arg = out[0] if chain else arg_for(r + 1)
+    if isinstance(repeats, bool) or not isinstance(repeats, int) or repeats < 1:
+        raise ValueError(f"time_jitted: repeats = {repeats!r} must be an integer ≥ 1")
+    compiled, outs, compile_s, first_s = {}, {}, {}, {}
+    for name, (fn, arg_for) in parts.items():
+        arg = arg_for(0)
         t0 = time.perf_counter()
-        out = jax.block_until_ready(compiled(arg))
-        seconds.append(time.perf_counter() - t0)
-    return Timing(compile_s, first, tuple(seconds))
+        compiled[name] = jax.jit(fn).lower(arg).compile()
+        compile_s[name] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        outs[name] = jax.block_until_ready(compiled[name](arg))
+        first_s[name] = time.perf_counter() - t0
+    seconds: dict[str, list[float]] = {name: [] for name in parts}
+    for r in range(repeats):
+        for name, (_, arg_for) in parts.items():
+            arg = outs[name][0] if chain else arg_for(r + 1)
+            t0 = time.perf_counter()
+            outs[name] = jax.block_until_ready(compiled[name](arg))
+            seconds[name].append(time.perf_counter() - t0)
+    return {name: Timing(compile_s[name], first_s[name], tuple(seconds[name])) for name in parts}
 
 
 def ratio(value: float, reference: float) -> float:
