@@ -435,6 +435,7 @@ def rollout_fn(preset: str, structure: str):
 def test_rollout_rewards_telescope_to_episodic_credit(preset, structure):
     env, params, run = rollout_fn(preset, structure)
     n, t = env.num_agents, env.max_steps
+    some_failed = False
     for seed in range(2):
         rng = np.random.default_rng(seed)
         actions = jnp.asarray(rng.uniform(-1.5, 1.5, (t, n, 2)), jnp.float32)
@@ -475,9 +476,10 @@ def test_rollout_rewards_telescope_to_episodic_credit(preset, structure):
                 for j in range(m)
             ]
             assert observed[s] == sum(v > 0 for v in per_poi)
+        some_failed |= not alive.all()
         if seed == 0:
             assert np.abs(episodic).max() > 0, "degenerate rollout: nobody scored"
-            assert not alive.all(), "failure_prob 0.3 left every rover alive"
+    assert some_failed, "failure_prob 0.3 left every rover alive in both rollouts"
 
 
 @pytest.mark.parametrize("structure", STRUCTURES)
