@@ -123,5 +123,8 @@ def test_recorded_episode_is_the_evaluated_one(tmp_path: Path) -> None:
 
 
 def test_best_seed_picks_the_highest_score() -> None:
-    assert best_seed([(None, np.array([1.0, 3.0])), (None, np.array([2.0, 0.5]))]) == (0, 1)  # type: ignore[list-item]
-    assert best_seed([(None, np.array([1.0])), (None, np.array([4.0, 0.5]))]) == (1, 0)  # type: ignore[list-item]
+    assert best_seed([np.array([1.0, 3.0]), np.array([2.0, 0.5])]) == (0, 1)
+    assert best_seed([np.array([1.0]), np.array([4.0, 0.5])]) == (1, 0)
+    assert best_seed([np.array([2.0, 2.0]), np.array([2.0])]) == (0, 0)  # ties: the first
+    with pytest.raises(ValueError, match="no policies"):
+        best_seed([])

@@ -196,7 +196,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
             # the best seed by the system objective (or the return) on the evaluation episodes
             summary = evaluation.summary()
             candidates.append((loaded, evaluation.score(default_score(summary))))
-        index, seed = best_seed(candidates)
+        index, seed = best_seed([score for _, score in candidates])
         loaded = candidates[index][0]
         states = record_policy_episode(loaded, seed, episode=args.seed)
         if args.steps is not None:

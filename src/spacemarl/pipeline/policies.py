@@ -186,10 +186,11 @@ def record_policy_episode(
     return episode_states(states, steps)
 
 
-def best_seed(evaluations: Sequence[tuple[LoadedPolicies, np.ndarray]]) -> tuple[int, int]:
-    """``(policy index, seed)`` of the highest per-seed score among ``(policies, scores)``."""
+def best_seed(scores: Sequence[np.ndarray]) -> tuple[int, int]:
+    """``(policy index, seed)`` of the highest per-seed score among ``scores`` (one ``(S,)``
+    array per policy file); ties go to the first policy and the lowest seed."""
     best = max(
-        ((float(np.max(s)), -i, int(np.argmax(s))) for i, (_, s) in enumerate(evaluations)),
+        ((float(np.max(s)), -i, int(np.argmax(s))) for i, s in enumerate(scores)),
         default=None,
     )
     if best is None:

@@ -40,8 +40,9 @@ def state_frame(states: Sequence[Any], title: str = "") -> np.ndarray:
         if name != "time" and np.asarray(leaf).dtype.kind in "biuf"
     }
     shown = list(fields.items())[:8]
-    fig, axes = new_figure(figsize=(5.0, 0.9 + 0.8 * max(len(shown), 1)))
-    fig.clf()
+    fig, _ = new_figure(figsize=(5.0, 0.9 + 0.8 * max(len(shown), 1)))
+    fig.clf()  # one row of axes per field instead of the single default axes
+    fig.subplots_adjust(left=0.22, right=0.97)
     for i, (name, values) in enumerate(shown):
         ax = fig.add_subplot(len(shown), 1, i + 1)
         grid = values.reshape(1, -1) if values.ndim < 2 else values.reshape(values.shape[0], -1)
@@ -55,7 +56,6 @@ def state_frame(states: Sequence[Any], title: str = "") -> np.ndarray:
         ax.grid(False)
     time = np.asarray(getattr(last, "time", len(states) - 1))
     fig.suptitle(title or f"t = {int(time)}", fontsize=9)
-    del axes
     return figure_to_rgb(fig)
 
 

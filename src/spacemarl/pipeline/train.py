@@ -110,12 +110,13 @@ def _check_folder(run_dir: Path, spec: RunSpec, resume: bool) -> bool:
     stored = run_dir / SPEC_FILE
     checkpoint = run_dir / CHECKPOINT
     if stored.exists():
-        saved = read_json(stored)
-        if saved != spec.to_json():
-            raise ValueError(
-                f"{run_dir}: the folder belongs to another training spec; stored {saved}, "
-                f"asked {spec.to_json()}"
+        saved, asked = read_json(stored), spec.to_json()
+        if saved != asked:
+            differ = sorted(k for k in set(saved) | set(asked) if saved.get(k) != asked.get(k))
+            shown = "; ".join(
+                f"{k}: stored {saved.get(k)!r}, asked {asked.get(k)!r}" for k in differ
             )
+            raise ValueError(f"{run_dir}: the folder belongs to another training spec ({shown})")
     if checkpoint.exists() and not resume:
         raise FileExistsError(
             f"{run_dir} holds a checkpoint of this run; pass resume=True (--resume) to continue "
