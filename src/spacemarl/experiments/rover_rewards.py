@@ -57,6 +57,7 @@ NAME = "rover-rewards"
 REWARDS: tuple[str, ...] = ("global", "local", "difference")
 LEARNERS: tuple[str, ...] = ("ccea", "annealing")
 LEARNER_NAMES = {"ccea": "CCEA", "annealing": "simulated annealing"}
+LEARNER_SHORT = {"ccea": "CCEA", "annealing": "SA"}  # figure labels
 ENV_ID = "rover-v0"
 SEED = 0  # seed i of every cell trains with jax.random.split(PRNGKey(SEED), seeds)[i]
 EVAL_SEED = 1234  # the fixed evaluation episodes, shared by every cell
@@ -378,7 +379,7 @@ def _figures(run_dir: Path, preset: str, by_learner: Mapping[str, MainResults]) 
         )
     figures[f"final G, {preset}"] = plots.final_bars(
         {
-            f"{SHORT_NAMES[r]} ({LEARNER_NAMES[learner]})": values
+            f"{SHORT_NAMES[r]} ({LEARNER_SHORT[learner]})": values
             for learner, measured in by_learner.items()
             for r, values in measured.final.items()
         },
@@ -391,9 +392,11 @@ def _figures(run_dir: Path, preset: str, by_learner: Mapping[str, MainResults]) 
 
 def _setting(size: Size) -> Section:
     presets = ", ".join(f"`{p}`" for p in size.presets)
+    if size.overrides:
+        presets += f" with {size.overrides}"
     lines = [
-        f"- presets {presets} {size.overrides or ''}; {size.seeds} seeds (the same for every "
-        "reward and learner); every learner plays the same number of training episodes, "
+        f"- presets {presets}; {size.seeds} seeds (the same for every reward and learner); "
+        "every learner plays the same number of training episodes, "
         f"{size.generations * size.population} per seed",
         "- `paper-fig4` is the document's Fig. 4 layout; `random` redraws POIs of value 1–10 "
         "every episode, so rovers that start together compete for the same POIs (congestion)",
