@@ -1,7 +1,8 @@
-"""Pieces shared by report folders (``runs/<name>/<timestamp>/``): folders, CSV, Markdown, claims.
+"""Pieces shared by report folders (``runs/<name>/<timestamp>/``): folders, CSV, Markdown.
 
 A report folder holds ``config.json`` (settings + provenance), ``results/``, ``figures/`` and a
 ``report.md`` that starts with the provenance block of :mod:`spacemarl.analysis.provenance`.
+Claims and the one claims table live in :mod:`spacemarl.analysis.claims`.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from spacemarl.analysis.stats import bootstrap_ci, iqm, paired_difference, relative_improvement
+from spacemarl.analysis.stats import bootstrap_ci, iqm
 from spacemarl.storage import write_text_atomic
 
 
@@ -59,54 +60,6 @@ def iqm_summary(values: Any, seed: int = 0) -> dict[str, float | int]:
         "mean": float(np.mean(arr)),
         "n": int(arr.shape[0]),
     }
-
-
-def paired_claim(
-    better: Any,
-    worse: Any,
-    *,
-    claim: str,
-    document: str,
-    seed: int = 0,
-    preset: str | None = None,
-    kind: str | None = None,
-) -> dict[str, Any]:
-    """A claims-table row: "``better`` > ``worse``", paired by seed, with a bootstrap interval.
-
-    Args:
-        better, worse: ``(n_seeds,)`` results of the same seeds.
-        claim: the claim's short text (``"D > G"``).
-        document: what the document reports.
-        seed: seed of the bootstrap.
-        preset: added to the row when given.
-        kind: added to the row when given (what is compared, e.g. ``"final G"``).
-
-    Returns:
-        ``claim``, ``document``, ``better_iqm``, ``worse_iqm``, ``mean_difference``, ``ci_low``,
-        ``ci_high``, ``relative_improvement_pct``, ``holds`` (the interval lies above 0) and
-        ``n_seeds`` (+ ``preset``, ``kind``).
-    """
-    diff = paired_difference(better, worse, seed=seed)
-    row: dict[str, Any] = {}
-    if preset is not None:
-        row["preset"] = preset
-    if kind is not None:
-        row["kind"] = kind
-    row.update(
-        {
-            "claim": claim,
-            "document": document,
-            "better_iqm": float(iqm(np.asarray(better, dtype=np.float64))),
-            "worse_iqm": float(iqm(np.asarray(worse, dtype=np.float64))),
-            "mean_difference": diff.mean,
-            "ci_low": diff.low,
-            "ci_high": diff.high,
-            "relative_improvement_pct": relative_improvement(better, worse),
-            "holds": bool(diff.low > 0),
-            "n_seeds": diff.n,
-        }
-    )
-    return row
 
 
 def markdown_table(header: Sequence[str], rows: Iterable[Sequence[Any]]) -> list[str]:
