@@ -33,12 +33,12 @@ import vmas
 def _scenario_kwargs(args: argparse.Namespace) -> dict:
     if args.scenario == "discovery":
         return {
-            "n_agents": args.n_agents,
+            "num_agents": args.num_agents,
             "n_targets": args.n_targets,
             "agents_per_target": args.agents_per_target,
         }
     if args.scenario == "transport":
-        return {"n_agents": args.n_agents}
+        return {"num_agents": args.num_agents}
     raise SystemExit(f"unsupported scenario: {args.scenario}")
 
 
@@ -114,7 +114,7 @@ def main(argv: list[str] | None = None) -> dict:
         "torch_version": torch.__version__,
         "scenario": args.scenario,
         "batch": args.batch,
-        "n_agents": args.n_agents,
+        "num_agents": args.num_agents,
         "steps": args.steps,
         "repeats": args.repeats,
         "torch_threads": torch.get_num_threads(),

@@ -45,7 +45,7 @@ class TinyConfig:
 
 @struct.dataclass
 class TinyState:
-    """Value estimates ``(n_agents, n_actions)`` and the environments."""
+    """Value estimates ``(num_agents, n_actions)`` and the environments."""
 
     values: Array
     env_state: Any

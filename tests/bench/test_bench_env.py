@@ -19,7 +19,7 @@ ROW_KEYS = {
     "all_env_steps_per_s",
     "rollout_s",
     "warmup_s",
-    "n_agents",
+    "num_agents",
     "baseline_rss_mb",
     "peak_rss_mb",
 }
@@ -34,14 +34,14 @@ MACHINE_KEYS = {
 }
 
 
-def _check_row(row: dict, batch: int, n_agents: int, repeats: int) -> None:
+def _check_row(row: dict, batch: int, num_agents: int, repeats: int) -> None:
     assert set(row) >= ROW_KEYS, set(row)
     assert row["batch"] == batch
-    assert row["n_agents"] == n_agents
+    assert row["num_agents"] == num_agents
     for name in ("env_steps_per_s", "agent_steps_per_s", "rollout_s", "warmup_s", "peak_rss_mb"):
         assert math.isfinite(row[name]) and row[name] > 0, (name, row[name])
     assert len(row["all_env_steps_per_s"]) == repeats
-    assert row["agent_steps_per_s"] == pytest.approx(row["env_steps_per_s"] * n_agents)
+    assert row["agent_steps_per_s"] == pytest.approx(row["env_steps_per_s"] * num_agents)
     assert row["peak_rss_mb"] >= row["baseline_rss_mb"] > 0
 
 
@@ -62,12 +62,12 @@ def test_bench_env_in_process(in_process_result: dict) -> None:
     result = in_process_result
     assert result["kind"] == bench.RESULT_KIND
     assert result["env_id"] == "rover-v0" and result["preset"] == "coupled"
-    assert result["n_agents"] == 4
+    assert result["num_agents"] == 4
     assert result["steps"] == 5 and result["repeats"] == 1 and result["fresh_process"] is False
     assert set(result["machine"]) >= MACHINE_KEYS
     assert [row["batch"] for row in result["results"]] == [1, 4]
     for row, batch in zip(result["results"], (1, 4), strict=True):
-        _check_row(row, batch, n_agents=4, repeats=1)
+        _check_row(row, batch, num_agents=4, repeats=1)
     json.dumps(result)  # JSON-serialisable as it is
 
 
@@ -97,7 +97,7 @@ def test_fresh_process_worker() -> None:
         timeout=300,
     )
     assert "error" not in row, row
-    _check_row(row, batch=2, n_agents=3, repeats=1)
+    _check_row(row, batch=2, num_agents=3, repeats=1)
 
 
 def test_worker_failure_is_reported() -> None:

@@ -110,7 +110,7 @@ def test_bench_learner_reports_counted_steps_and_consistent_rates() -> None:
     assert row["config"]["num_envs"] == 4 and row["config_overrides"]["num_envs"] == 4
     assert len(row["seconds"]) == 2
     assert row["median_s"] == pytest.approx(float(np.median(row["seconds"])))
-    expected = learners.throughput(72, 3, 2, row["median_s"], row["n_agents"])
+    expected = learners.throughput(72, 3, 2, row["median_s"], row["num_agents"])
     for name in RATE_KEYS:
         assert math.isfinite(row[name]) and row[name] > 0
         assert row[name] == pytest.approx(expected[name])

@@ -82,7 +82,7 @@ def test_noise_is_key_determined_and_centred() -> None:
 def test_three_agents_and_errors() -> None:
     payoff = np.zeros((2, 2, 2), np.float32)
     payoff[1, 0, 1] = 3.0
-    env, params = make_matrix_game("climbing", n_agents=3, n_actions=2, payoff=payoff)
+    env, params = make_matrix_game("climbing", num_agents=3, n_actions=2, payoff=payoff)
     assert env.optimal_actions(params) == [(1, 0, 1)]
     assert float(_pay(env, params, (1, 0, 1)).reward[2]) == 3.0
     assert float(_pay(env, params, (1, 1, 1)).reward[2]) == 0.0
@@ -90,7 +90,7 @@ def test_three_agents_and_errors() -> None:
     with pytest.raises(ValueError, match=r"payoff has shape \(2, 2\); expected \(3, 3\)"):
         make_matrix_game("climbing", payoff=np.zeros((2, 2)))
     with pytest.raises(ValueError, match=r"pass a payoff of shape \(2, 2, 2\)"):
-        make_matrix_game("climbing", n_agents=3, n_actions=2)
+        make_matrix_game("climbing", num_agents=3, n_actions=2)
     with pytest.raises(ValueError, match=r"unknown setting 'noise'"):
         make_matrix_game("climbing", noise=1.0)
     with pytest.raises(ValueError, match=r"reward_noise = -1.0 is out of range"):

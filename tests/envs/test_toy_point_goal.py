@@ -49,7 +49,7 @@ def test_dynamics_by_hand() -> None:
 
 def test_optimal_return_by_hand() -> None:
     # offset (0.5, 0.1) at speed 0.2, 3 steps: residuals (0.3, 0), (0.1, 0), (0, 0)
-    env = PointGoalEnv(n_agents=1, max_steps=3)
+    env = PointGoalEnv(num_agents=1, max_steps=3)
     params = env.default_params()
     state = _state([[0.0, 0.0]], [[-0.5, 0.1]])
     np.testing.assert_allclose(np.asarray(env.optimal_return(state, params)), [-0.4], atol=1e-6)

@@ -59,14 +59,14 @@ class ToyEnv(MultiAgentEnv[ToyState, ToyParams]):
 
     def __init__(
         self,
-        n_agents: int = 3,
+        num_agents: int = 3,
         max_steps: int = 6,
         terminate_at: int = 4,
         kind: str = "discrete",
         masked: bool = True,
     ) -> None:
         self.masked = masked
-        self.num_agents = n_agents
+        self.num_agents = num_agents
         self.max_steps = max_steps
         self.terminate_at = terminate_at
         self.kind = kind

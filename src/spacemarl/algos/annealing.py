@@ -118,7 +118,7 @@ class AnnealingState:
     """Training state of simulated annealing.
 
     Attributes:
-        team: ``(n_agents, num_params)`` every agent's current network.
+        team: ``(num_agents, num_params)`` every agent's current network.
         key: PRNG key.
         iteration: ``() int32`` iterations run (the temperature is a function of it).
         env_params: the environment's parameters (traced, so a study can vmap over them).
@@ -138,15 +138,15 @@ class AnnealingMetrics:
         champion_objective: ``()`` the team after this iteration's acceptance, mean system
             objective over the fixed evaluation episodes.
         temperature: ``()`` the temperature this iteration's acceptance used.
-        accepted: ``(n_agents,)`` 1.0 where the agent accepted its proposal; its mean over
+        accepted: ``(num_agents,)`` 1.0 where the agent accepted its proposal; its mean over
             iterations is the agent's acceptance rate.
         acceptance_rate: ``()`` fraction of agents that accepted this iteration.
-        current_credit: ``(n_agents,)`` credit of the team before acceptance on this iteration's
+        current_credit: ``(num_agents,)`` credit of the team before acceptance on this iteration's
             episodes.
-        proposed_credit: ``(n_agents,)`` each agent's credit in its best proposed team.
+        proposed_credit: ``(num_agents,)`` each agent's credit in its best proposed team.
         current_objective: ``()`` system objective of the team before acceptance on this
             iteration's episodes.
-        weight_rms: ``(n_agents,)`` root-mean-square weight of each agent's network after
+        weight_rms: ``(num_agents,)`` root-mean-square weight of each agent's network after
             acceptance (NaN weights would otherwise go unseen: a rover with NaN actions
             observes nothing and scores 0).
     """
@@ -209,18 +209,18 @@ class SimulatedAnnealing(Algorithm[AnnealingState]):
 
     # -- contract ----------------------------------------------------------------------------
     def init(self, key: Array, env_params: Any) -> AnnealingState:
-        """A random team ``(n_agents, num_params)`` and a fresh key."""
+        """A random team ``(num_agents, num_params)`` and a fresh key."""
         k_team, k_state = jax.random.split(key)
         shape = (self.env.num_agents, self.network.num_params)
         team = self.config.init_std * jax.random.normal(k_team, shape, jnp.float32)
         return AnnealingState(team, k_state, jnp.int32(0), env_params)
 
     def policy_params(self, state: AnnealingState) -> Array:
-        """The current team ``(n_agents, num_params)``."""
+        """The current team ``(num_agents, num_params)``."""
         return state.team
 
     def make_policy(self, policy_params: Array, deterministic: bool = True) -> Act:
-        """The team ``policy_params (n_agents, num_params)`` as an :data:`Act`.
+        """The team ``policy_params (num_agents, num_params)`` as an :data:`Act`.
 
         The networks are deterministic, so the deterministic and the stochastic variant are the
         same policy (the key is unused); Discrete actions take the best allowed output.
@@ -231,7 +231,7 @@ class SimulatedAnnealing(Algorithm[AnnealingState]):
     def update(self, state: AnnealingState) -> tuple[AnnealingState, Metrics]:
         """One iteration: all agents propose, current and proposals play, per-agent Metropolis."""
         cfg = self.config
-        n_agents = self.env.num_agents
+        num_agents = self.env.num_agents
         key, k_mut, k_eval, k_accept = jax.random.split(state.key, 4)
         proposals = jax.vmap(
             lambda k: gaussian_mutation(k, state.team, cfg.mutation_prob, cfg.mutation_std)
@@ -243,7 +243,7 @@ class SimulatedAnnealing(Algorithm[AnnealingState]):
         )(teams)  # (K + 1, N), (K + 1,), leaves (K + 1, episodes_per_evaluation, …)
         current_credit, proposed = credit[0], credit[1:]
         best = jnp.argmax(proposed, axis=0)  # (N,) each agent's best proposal
-        agents = jnp.arange(n_agents)
+        agents = jnp.arange(num_agents)
         proposed_credit = proposed[best, agents]
         temperature = self.temperature(state.iteration)
         accepted = metropolis_accept(k_accept, proposed_credit - current_credit, temperature)
@@ -268,7 +268,7 @@ class SimulatedAnnealing(Algorithm[AnnealingState]):
         return evaluation_keys(self.config.eval_seed, self.config.eval_episodes)
 
     def evaluate_team(self, team: Array, env_params: Any, keys: Array) -> tuple[Array, Array]:
-        """Mean credit ``(n_agents,)``, mean objective ``()`` of ``team`` over ``keys (E, 2)``."""
+        """Mean credit ``(num_agents,)``, mean objective ``()`` of ``team`` over ``keys (E, 2)``."""
         return self.players.evaluate(team, env_params, keys)
 
     def temperature(self, iteration: Array | int) -> Array:

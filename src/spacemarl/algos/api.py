@@ -51,7 +51,7 @@ class EpisodeMetrics:
     """The standard episode part of every learner's metrics (one update's worth).
 
     Attributes:
-        returns: ``(n_agents,) float32`` mean undiscounted return of the training episodes
+        returns: ``(num_agents,) float32`` mean undiscounted return of the training episodes
             that finished during the update.
         lengths: ``() float32`` their mean length in steps.
         finished: ``() int32`` how many finished during the update.

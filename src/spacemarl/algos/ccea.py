@@ -78,7 +78,7 @@ class CCEAState:
     """Training state of CCEA.
 
     Attributes:
-        populations: ``(n_agents, P, num_params)``; row 0 of each is the last generation's elite.
+        populations: ``(num_agents, P, num_params)``; row 0 of each is the last generation's elite.
         key: PRNG key.
         generation: ``() int32`` generations run.
         env_params: the environment's parameters (traced, so a study can vmap over them).
@@ -99,9 +99,9 @@ class CCEAMetrics:
             system objective over the fixed evaluation episodes.
         mean_objective: ``()`` mean objective over this generation's teams.
         best_objective: ``()`` best team objective this generation.
-        mean_fitness: ``(n_agents,)`` mean fitness per sub-population.
-        best_fitness: ``(n_agents,)`` best fitness per sub-population.
-        weight_rms: ``(n_agents,)`` root-mean-square weight of each sub-population after
+        mean_fitness: ``(num_agents,)`` mean fitness per sub-population.
+        best_fitness: ``(num_agents,)`` best fitness per sub-population.
+        weight_rms: ``(num_agents,)`` root-mean-square weight of each sub-population after
             selection (NaN weights would otherwise go unseen: a rover with NaN actions
             observes nothing and scores 0).
     """
@@ -137,7 +137,7 @@ class CCEA(Algorithm[CCEAState]):
 
     # -- contract ----------------------------------------------------------------------------
     def init(self, key: Array, env_params: Any) -> CCEAState:
-        """Random populations ``(n_agents, P, num_params)`` and a fresh key."""
+        """Random populations ``(num_agents, P, num_params)`` and a fresh key."""
         cfg = self.config
         k_pop, k_state = jax.random.split(key)
         shape = (self.env.num_agents, cfg.population_size, self.network.num_params)
@@ -145,11 +145,11 @@ class CCEA(Algorithm[CCEAState]):
         return CCEAState(populations, k_state, jnp.int32(0), env_params)
 
     def policy_params(self, state: CCEAState) -> Array:
-        """The champion team ``(n_agents, num_params)``: row 0 (the elite) of every population."""
+        """The champion team ``(num_agents, num_params)``: row 0 (the elite) of every population."""
         return state.populations[:, 0]
 
     def make_policy(self, policy_params: Array, deterministic: bool = True) -> Act:
-        """The team ``policy_params (n_agents, num_params)`` as an :data:`Act`.
+        """The team ``policy_params (num_agents, num_params)`` as an :data:`Act`.
 
         The networks are deterministic, so the deterministic and the stochastic variant are the
         same policy (the key is unused); Discrete actions take the best allowed output.
@@ -196,12 +196,12 @@ class CCEA(Algorithm[CCEAState]):
 
     # -- pieces ------------------------------------------------------------------------------
     def team_policy(self, team: Array) -> TeamPolicy:
-        """``team (n_agents, num_params)`` → the deterministic ``(obs, key) -> actions`` that
+        """``team (num_agents, num_params)`` → the deterministic ``(obs, key) -> actions`` that
         :meth:`make_policy` wraps (no mask: every action allowed)."""
         return lambda obs, key: self.team.actions(team, obs)
 
     def evaluate_team(self, team: Array, env_params: Any, keys: Array) -> tuple[Array, Array]:
-        """Mean credit ``(n_agents,)`` and mean objective ``()`` of a team over ``keys (E, 2)``."""
+        """Mean credit ``(num_agents,)``, mean objective ``()`` of a team over ``keys (E, 2)``."""
         return self.team.evaluate(team, env_params, keys)
 
     def evaluation_keys(self) -> Array:

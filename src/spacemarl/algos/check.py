@@ -4,7 +4,7 @@ The learners' twin of :func:`spacemarl.core.check.check_env`. For one learner it
 
 - **jit**: ``init`` and ``run`` (the base class's scan over ``update``) compile, and ``run``
   returns the state's own structure and :class:`~spacemarl.algos.api.Metrics` stacked over the
-  updates (``episodes.returns (n, n_agents)``, ``lengths (n,)``, ``finished (n,) int``);
+  updates (``episodes.returns (n, num_agents)``, ``lengths (n,)``, ``finished (n,) int``);
 - **vmap over seeds**: seeds run batched equal the same seeds run one by one (floating leaves to
   a tolerance, integers, booleans and keys exactly);
 - **same key, same result**: two runs from one key agree exactly;
@@ -205,12 +205,12 @@ def default_chunk(updates: int) -> int:
 
 
 def _check_metrics(name: str, setting: _Setting, state0: Any, state: Any, metrics: Any) -> None:
-    n, n_agents = setting.chunk, setting.algo.env.num_agents
+    n, num_agents = setting.chunk, setting.algo.env.num_agents
     if not isinstance(metrics, Metrics) or not isinstance(metrics.episodes, EpisodeMetrics):
         _fail(name, f"update must return Metrics(EpisodeMetrics, …), got {type(metrics)}")
     ep = metrics.episodes
     expected = {
-        "returns": ((n, n_agents), np.float32),
+        "returns": ((n, num_agents), np.float32),
         "lengths": ((n,), np.float32),
         "finished": ((n,), np.int32),
     }

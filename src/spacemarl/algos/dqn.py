@@ -127,14 +127,14 @@ class Transition:
     """One team transition as stored in the buffer.
 
     Attributes:
-        obs: ``(n_agents, obs_dim) float32`` observations acted on.
-        actions: ``(n_agents,) int32``.
-        rewards: ``(n_agents,) float32``.
-        next_obs: ``(n_agents, obs_dim)`` the reached observation (``final_obs``).
-        next_mask: ``(n_agents, n_actions) bool`` the reached state's action mask
+        obs: ``(num_agents, obs_dim) float32`` observations acted on.
+        actions: ``(num_agents,) int32``.
+        rewards: ``(num_agents,) float32``.
+        next_obs: ``(num_agents, obs_dim)`` the reached observation (``final_obs``).
+        next_mask: ``(num_agents, n_actions) bool`` the reached state's action mask
             (``final_action_mask``: the ending episode's, also after an auto-reset).
         terminated: ``() bool`` no bootstrap past this transition.
-        alive: ``(n_agents,) bool`` agents that acted.
+        alive: ``(num_agents,) bool`` agents that acted.
     """
 
     obs: Array

@@ -12,7 +12,7 @@ pair is decided by the networks, not by their start states.
 
 Under the learner protocol one ``update`` is one generation; its standard episode metrics are
 over the generation's team episodes (``population_size × episodes_per_network``). The trained
-policy is the champion copied to every agent, ``(n_agents, num_params)``.
+policy is the champion copied to every agent, ``(num_agents, num_params)``.
 """
 
 from __future__ import annotations
@@ -56,7 +56,7 @@ class NeuroevolutionConfig:
     mutation_prob: float = param(0.1, "probability each weight is mutated", low=0.0, high=1.0)
     mutation_std: float = param(0.2, "std of the Gaussian mutation", low=0.0)
     agent_ids: bool = param(
-        False, "append a one-hot agent id to every observation (input grows by n_agents)"
+        False, "append a one-hot agent id to every observation (input grows by num_agents)"
     )
     episodes_per_network: int = param(
         1, "episodes each network plays per generation", low=1, high=1000
@@ -192,11 +192,11 @@ class Neuroevolution(Algorithm[NeuroevolutionState]):
         return NeuroevolutionState(population, jnp.int32(0), k_state, jnp.int32(0), env_params)
 
     def policy_params(self, state: NeuroevolutionState) -> Array:
-        """The champion network copied to every agent: ``(n_agents, num_params)``."""
+        """The champion network copied to every agent: ``(num_agents, num_params)``."""
         return self.homogeneous_team(state.population[state.champion])
 
     def make_policy(self, policy_params: Array, deterministic: bool = True) -> Act:
-        """The team ``policy_params (n_agents, num_params)`` as an :data:`Act` (with the agent
+        """The team ``policy_params (num_agents, num_params)`` as an :data:`Act` (with the agent
         ids appended if the config asks for them).
 
         The networks are deterministic, so the deterministic and the stochastic variant are the
@@ -241,7 +241,7 @@ class Neuroevolution(Algorithm[NeuroevolutionState]):
 
     # -- pieces ------------------------------------------------------------------------------
     def homogeneous_team(self, theta: Array) -> Array:
-        """``theta (num_params,)`` → ``(n_agents, num_params)``: one network for every agent."""
+        """``theta (num_params,)`` → ``(num_agents, num_params)``: one network for every agent."""
         return jnp.broadcast_to(theta, (self.env.num_agents, theta.shape[-1]))
 
     def evaluation_keys(self) -> Array:

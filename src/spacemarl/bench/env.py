@@ -9,7 +9,7 @@ One warm-up call compiles and runs the rollout; then ``repeats`` rollouts are ti
 the same reset state with a fresh key and ending in ``block_until_ready``. The reset is not
 timed. ``env_steps_per_s`` is the median over repeats of ``batch * steps / seconds``; one
 env-step advances every agent of one environment once, so ``agent_steps_per_s =
-env_steps_per_s * n_agents``.
+env_steps_per_s * num_agents``.
 
 Peak memory is ``ru_maxrss`` (MB) of a process. The resident-set maximum never goes down, so by
 default each batch size runs in a fresh worker process (``python -m spacemarl.bench.env
@@ -146,7 +146,7 @@ def measure_batch(
         "all_env_steps_per_s": rates,
         "rollout_s": statistics.median(seconds),
         "warmup_s": warmup,
-        "n_agents": env.num_agents,
+        "num_agents": env.num_agents,
         "baseline_rss_mb": baseline,
         "peak_rss_mb": peak_rss_mb(),
     }
@@ -207,7 +207,7 @@ def bench_env(
         timeout: seconds allowed per worker process (``None``: no limit).
 
     Returns:
-        A JSON-serialisable dict: ``kind``, ``env_id``, ``preset``, ``overrides``, ``n_agents``,
+        A JSON-serialisable dict: ``kind``, ``env_id``, ``preset``, ``overrides``, ``num_agents``,
         ``steps``, ``repeats``, ``seed``, ``fresh_process``, ``protocol`` (one line),
         ``machine`` (:func:`machine_header`) and ``results``: one dict per batch size as
         :func:`measure_batch` returns (or ``{"batch", "error"}`` where a worker failed).
@@ -233,13 +233,13 @@ def bench_env(
             results.append(run_worker(args, timeout=timeout))
         else:
             results.append(measure_batch(**{**args, "overrides": dict(overrides or {})}))
-    n_agents = next((r["n_agents"] for r in results if "n_agents" in r), None)
+    num_agents = next((r["num_agents"] for r in results if "num_agents" in r), None)
     return {
         "kind": RESULT_KIND,
         "env_id": env_id,
         "preset": preset_name,
         "overrides": overrides_j,
-        "n_agents": n_agents,
+        "num_agents": num_agents,
         "steps": int(steps),
         "repeats": int(repeats),
         "seed": int(seed),
@@ -270,7 +270,7 @@ def format_table(result: Mapping[str, Any]) -> str:
     setting = ", ".join(f"{k}={_short(v)}" for k, v in overrides.items()) or "no overrides"
     lines = [
         f"spacemarl bench: {result['env_id']} preset {result['preset']} ({setting}); "
-        f"{result['n_agents']} agents, {result['steps']} steps × {result['repeats']} repeats",
+        f"{result['num_agents']} agents, {result['steps']} steps × {result['repeats']} repeats",
         f"machine: {format_machine(result.get('machine', {}))}",
         "memory: " + ("fresh process per batch" if result.get("fresh_process") else "this process"),
         "",

@@ -87,7 +87,7 @@ DEFAULT_SETTINGS: tuple[BenchSetting, ...] = (
 
 
 def throughput(
-    env_steps_per_call: int, updates_per_call: int, seeds: int, seconds: float, n_agents: int
+    env_steps_per_call: int, updates_per_call: int, seeds: int, seconds: float, num_agents: int
 ) -> dict[str, float]:
     """Rates of one timed call.
 
@@ -96,7 +96,7 @@ def throughput(
         updates_per_call: updates per seed in one call.
         seeds: seeds vmapped.
         seconds: wall-clock seconds of the call.
-        n_agents: team size.
+        num_agents: team size.
 
     Returns:
         ``env_steps_per_s = env_steps_per_call / seconds``, ``agent_steps_per_s`` (× team
@@ -107,7 +107,7 @@ def throughput(
     rate = env_steps_per_call / seconds
     return {
         "env_steps_per_s": rate,
-        "agent_steps_per_s": rate * n_agents,
+        "agent_steps_per_s": rate * num_agents,
         "updates_per_s": seeds * updates_per_call / seconds,
     }
 
@@ -164,7 +164,7 @@ def bench_learner(
 
     Returns:
         A JSON-ready dict: ``algo``, ``summary``, ``env_id``, ``preset``, ``overrides``,
-        ``n_agents``, ``config`` (every field), ``config_overrides``, ``seeds``,
+        ``num_agents``, ``config`` (every field), ``config_overrides``, ``seeds``,
         ``updates_per_call``, ``env_steps_per_call`` (all seeds), ``env_steps_per_update``
         (one seed), ``compile_s``, ``first_call_s``, ``seconds`` (each timed call),
         ``median_s`` and the rates of :func:`throughput` at the median.
@@ -196,7 +196,7 @@ def bench_learner(
         "env_id": setting.env_id,
         "preset": setting.preset,
         "overrides": to_jsonable(dict(setting.overrides)),
-        "n_agents": env.num_agents,
+        "num_agents": env.num_agents,
         "config": config_to_dict(algo.config),
         "config_overrides": to_jsonable(dict(config or {})),
         "seeds": seeds,
@@ -289,7 +289,7 @@ def format_table(result: Mapping[str, Any]) -> str:
             continue
         lines.append(
             f"| {row['algo']} | {row['env_id']} ({row['preset'] or 'default'}) | "
-            f"{row['n_agents']} | {row['env_steps_per_update']:g} | "
+            f"{row['num_agents']} | {row['env_steps_per_update']:g} | "
             f"{format_rate(row['env_steps_per_s'])} | {format_rate(row['agent_steps_per_s'])} | "
             f"{format_rate(row['updates_per_s'])} | {row['compile_s']:.1f} | "
             f"{row['first_call_s']:.2f} |"

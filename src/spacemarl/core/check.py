@@ -24,7 +24,7 @@ def _fail(msg: str) -> None:
 
 
 def sample_actions(env: MultiAgentEnv[Any, Any], key: Array, ts: TimeStep, params: Any) -> Array:
-    """Uniform random team actions ``(n_agents, *action_shape)`` respecting ``ts.action_mask``."""
+    """Uniform random team actions ``(num_agents, *action_shape)`` respecting ``ts.action_mask``."""
     spec = env.action_spec(params)
     keys = jax.random.split(key, env.num_agents)
     if isinstance(spec, Discrete):
@@ -192,7 +192,7 @@ def check_env(
     happens exactly at the time limit (``state.time`` restarts, ``obs`` is the reset
     observation, ``final_obs`` the last one); masks and ``alive`` are consistent.
 
-    The core's fields: ``global_state`` is ``(n_agents, d) float32``, finite and equal to
+    The core's fields: ``global_state`` is ``(num_agents, d) float32``, finite and equal to
     ``env.global_state`` of the returned state (the reset's after an auto-reset);
     ``final_alive``, ``final_action_mask`` and ``final_global_state`` equal ``alive``,
     ``action_mask`` and ``global_state`` while the episode goes on and, after an auto-reset,

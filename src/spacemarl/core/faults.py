@@ -68,8 +68,8 @@ class AgentFaults(NamedTuple):
     """One episode's drawn faults.
 
     Attributes:
-        alive: ``(n_agents,) bool`` alive at the start (False: dead from the start).
-        fail_step: ``(n_agents,) int32`` the step from which the agent is not alive;
+        alive: ``(num_agents,) bool`` alive at the start (False: dead from the start).
+        fail_step: ``(num_agents,) int32`` the step from which the agent is not alive;
             ``max_steps + 1`` for an agent that never fails.
     """
 
@@ -77,8 +77,8 @@ class AgentFaults(NamedTuple):
     fail_step: Array
 
 
-def sample_faults(key: Array, params: FaultParams, n_agents: int, max_steps: int) -> AgentFaults:
-    """Draw one episode's faults for ``n_agents`` agents.
+def sample_faults(key: Array, params: FaultParams, num_agents: int, max_steps: int) -> AgentFaults:
+    """Draw one episode's faults for ``num_agents`` agents.
 
     Each agent is dead from the start with probability ``dead_at_start_prob``; independently
     it draws a failure step uniform in ``1..max_steps`` with probability ``failure_prob``
@@ -88,16 +88,16 @@ def sample_faults(key: Array, params: FaultParams, n_agents: int, max_steps: int
     Args:
         key: PRNG key (split into three: death, failure, failure step).
         params: the fault parameters.
-        n_agents: team size N.
+        num_agents: team size N.
         max_steps: the episode's time limit T.
 
     Returns:
         ``AgentFaults(alive (N,) bool, fail_step (N,) int32)``.
     """
     key_dead, key_fail, key_when = jax.random.split(key, 3)
-    alive = jax.random.uniform(key_dead, (n_agents,)) >= params.dead_at_start_prob
-    fails = jax.random.uniform(key_fail, (n_agents,)) < params.failure_prob
-    when = jax.random.randint(key_when, (n_agents,), 1, max_steps + 1)
+    alive = jax.random.uniform(key_dead, (num_agents,)) >= params.dead_at_start_prob
+    fails = jax.random.uniform(key_fail, (num_agents,)) < params.failure_prob
+    when = jax.random.randint(key_when, (num_agents,), 1, max_steps + 1)
     fail_step = jnp.where(fails, when, max_steps + 1).astype(jnp.int32)
     return AgentFaults(alive=alive, fail_step=fail_step)
 

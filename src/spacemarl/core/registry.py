@@ -17,7 +17,7 @@ from spacemarl.core.env import MultiAgentEnv
 _ID_PATTERN = re.compile(r"^[a-z][a-z0-9_-]*-v\d+$")
 
 EnvFactory = Callable[..., tuple[MultiAgentEnv[Any, Any], Any]]
-# heuristic(env, state, params) -> team actions (n_agents, …): a scripted policy that reads the
+# heuristic(env, state, params) -> team actions (num_agents, …): a scripted policy that reads the
 # true state (jit-safe)
 Heuristic = Callable[[Any, Any, Any], Any]
 # renderer(env, params, states) -> RGB frame (H, W, 3) uint8 of states[-1], drawn with the

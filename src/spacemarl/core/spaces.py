@@ -1,7 +1,7 @@
 """Jittable action and observation specs: ``Discrete``, ``Box`` and ``MultiDiscrete``, and the
 entity layout of an observation (``ObservationEntities``).
 
-A spec describes one agent's value; stacked team arrays have shape ``(n_agents, *spec.shape)``.
+A spec describes one agent's value; stacked team arrays have shape ``(num_agents, *spec.shape)``.
 ``sample`` and ``contains`` are pure JAX (jit/vmap safe); ``validate`` runs on concrete values
 and raises a ``ValueError`` that says what is wrong.
 """

@@ -15,26 +15,26 @@ class TimeStep:
     """What one ``reset`` or ``step`` returns, for the whole team.
 
     Attributes:
-        obs: ``(n_agents, obs_dim) float32`` — after an auto-reset, the new episode's first obs.
-        final_obs: ``(n_agents, obs_dim) float32`` — the true last observation of the step
+        obs: ``(num_agents, obs_dim) float32`` — after an auto-reset, the new episode's first obs.
+        final_obs: ``(num_agents, obs_dim) float32`` — the true last observation of the step
             (equal to ``obs`` unless the episode ended), for bootstrapping at a time-out.
-        reward: ``(n_agents,) float32`` reward of the transition.
+        reward: ``(num_agents,) float32`` reward of the transition.
         terminated: ``() bool`` — the task ended.
         truncated: ``() bool`` — the time limit ended it.
-        alive: ``(n_agents,) bool`` — agents able to act on ``obs`` (failed ones are False).
-        action_mask: ``(n_agents, n_actions) bool`` for discrete actions; all True otherwise
+        alive: ``(num_agents,) bool`` — agents able to act on ``obs`` (failed ones are False).
+        action_mask: ``(num_agents, n_actions) bool`` for discrete actions; all True otherwise
             (``n_actions`` is 1 for continuous actions) — after an auto-reset, the new episode's.
-        final_action_mask: ``(n_agents, n_actions) bool`` — the mask of the state the step
+        final_action_mask: ``(num_agents, n_actions) bool`` — the mask of the state the step
             reached (equal to ``action_mask`` unless the episode ended), for the masked
             bootstrap of a time-out.
         info: typed per-environment metrics; on the step that ends an episode they describe
             the episode that just ended.
-        final_alive: ``(n_agents,) bool`` — the alive set of the state the step reached (equal
+        final_alive: ``(num_agents,) bool`` — the alive set of the state the step reached (equal
             to ``alive`` unless the episode ended): who may be bootstrapped or credited
             posthumously at the end of an episode.
-        global_state: ``(n_agents, state_dim) float32`` — ``env.global_state`` of the state
+        global_state: ``(num_agents, state_dim) float32`` — ``env.global_state`` of the state
             acted on next (after an auto-reset, the new episode's), for centralised critics.
-        final_global_state: ``(n_agents, state_dim) float32`` — ``env.global_state`` of the
+        final_global_state: ``(num_agents, state_dim) float32`` — ``env.global_state`` of the
             state the step reached, computed before the auto-reset (equal to ``global_state``
             unless the episode ended), for bootstrapping a time-out.
 

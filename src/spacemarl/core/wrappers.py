@@ -105,9 +105,9 @@ class EpisodeStatsState:
     """Wrapper state: the inner state and the running episode's return and length."""
 
     env_state: Any
-    episode_return: Array  # (n_agents,) float32
+    episode_return: Array  # (num_agents,) float32
     episode_length: Array  # () int32
-    last_return: Array  # (n_agents,) float32 — return of the last finished episode
+    last_return: Array  # (num_agents,) float32 — return of the last finished episode
     last_length: Array  # () int32
 
     @property
@@ -121,7 +121,7 @@ class EpisodeStatsInfo:
     """Info of :class:`EpisodeStatistics`: the inner info and the last finished episode's totals."""
 
     env: Any
-    episode_return: Array  # (n_agents,) float32
+    episode_return: Array  # (num_agents,) float32
     episode_length: Array  # () int32
     returned_episode: Array  # () bool — an episode finished at this step
 
@@ -166,7 +166,7 @@ class EpisodeStatistics(Wrapper):
 
 
 class AgentIds(Wrapper):
-    """Appends a one-hot agent id ``(n_agents,)`` to every observation (and ``final_obs``)."""
+    """Appends a one-hot agent id ``(num_agents,)`` to every observation (and ``final_obs``)."""
 
     def _add_ids(self, ts: TimeStep) -> TimeStep:
         ids = jnp.eye(self.num_agents, dtype=jnp.float32)
@@ -189,7 +189,7 @@ class AgentIds(Wrapper):
         return inner[0], self._add_ids(inner[1])
 
     def observation_spec(self, params: Any) -> Space:
-        """The inner observation spec widened by ``n_agents`` entries bounded by ``[0, 1]``."""
+        """The inner observation spec widened by ``num_agents`` entries bounded by ``[0, 1]``."""
         inner = self.env.observation_spec(params)
         if not isinstance(inner, Box) or len(inner.shape) != 1:
             raise TypeError("AgentIds needs a flat Box observation spec")
@@ -199,7 +199,7 @@ class AgentIds(Wrapper):
         return Box(low, high, (inner.shape[0] + n,), inner.dtype)
 
     def observation_entities(self, params: Any) -> ObservationEntities | None:
-        """The inner layout with the ids as ``n_agents`` more own features (at the end)."""
+        """The inner layout with the ids as ``num_agents`` more own features (at the end)."""
         inner = self.env.observation_entities(params)
         if inner is None:
             return None
@@ -210,7 +210,7 @@ class AgentIds(Wrapper):
 
 @struct.dataclass
 class GlobalStateInfo:
-    """Info of :class:`GlobalState`: the inner info and ``global_state (n_agents, state_dim)``."""
+    """Info of :class:`GlobalState`: the inner info and ``global_state (num_agents, state_dim)``."""
 
     env: Any
     global_state: Array

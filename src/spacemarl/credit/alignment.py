@@ -99,7 +99,7 @@ class AlignmentResult:
 def structure_reward(
     structure: str,
     objective: ObjectiveFn,
-    n_agents: int,
+    num_agents: int,
     participation: Callable[[Any, Array], Any] | None = None,
     local_objective: Callable[[Any, Array], Array] | None = None,
 ) -> RewardFn:
@@ -110,8 +110,8 @@ def structure_reward(
 
     Args:
         structure: one of ``global``, ``local``, ``difference``, ``difference_po``, ``dpp``.
-        objective: ``objective(summary, agent_weights (n_agents,), participation) -> ()``.
-        n_agents: team size N.
+        objective: ``objective(summary, agent_weights (num_agents,), participation) -> ()``.
+        num_agents: team size N.
         participation: ``participation(summary, viewer ()) -> masks`` (needed for D(PO)).
         local_objective: ``local_objective(summary, agent_weights) -> ()`` for an agent alone
             (defaults to ``objective`` without participation).
@@ -120,12 +120,12 @@ def structure_reward(
         ``reward(summary, agent () int32) -> ()``.
     """
     check_structure(structure)
-    ones = jnp.ones((n_agents,), jnp.int32)
+    ones = jnp.ones((num_agents,), jnp.int32)
     if structure == "difference_po" and participation is None:
         raise ValueError("structure_reward: difference_po needs a participation function")
 
     def one_hot(agent: Array) -> Array:
-        return jax.nn.one_hot(agent, n_agents, dtype=jnp.int32)
+        return jax.nn.one_hot(agent, num_agents, dtype=jnp.int32)
 
     def reward(summary: Any, agent: Array) -> Array:
         e_i = one_hot(agent)
@@ -144,7 +144,7 @@ def structure_reward(
         # dpp: D_i, then D++_i(n) for n = 1..N − 1 and SPEC's selection rule
         full = objective(summary, ones, None)
         difference = full - objective(summary, ones - e_i, None)
-        extra = jnp.arange(1, n_agents, dtype=jnp.int32)
+        extra = jnp.arange(1, num_agents, dtype=jnp.int32)
         added = jax.vmap(lambda n: objective(summary, ones + n * e_i, None))(extra)
         plus = (added - full) / extra.astype(added.dtype)
         return dpp_select(difference[None], plus[None])[0]

@@ -2,7 +2,7 @@
 
 An environment with a system objective exposes
 ``objective(summary, agent_weights, participation=None) -> ()`` where ``agent_weights
-(n_agents,)`` says how many times each agent counts (0 removed, 1 as is, 1 + n for n extra
+(num_agents,)`` says how many times each agent counts (0 removed, 1 as is, 1 + n for n extra
 copies) and ``participation`` optionally restricts who and what takes part (for D(PO)). Every
 structure is a fixed list of *counterfactual* evaluations of that objective; a structure's
 credit is a function of those values. Because the list is static, an environment can also
@@ -40,17 +40,17 @@ def check_structure(structure: str) -> None:
         )
 
 
-def counterfactuals(structure: str, n_agents: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def counterfactuals(structure: str, num_agents: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The evaluations a structure needs, as static arrays.
 
     Returns:
-        weights: ``(C, n_agents) int32`` agent weights of each evaluation.
+        weights: ``(C, num_agents) int32`` agent weights of each evaluation.
         viewer: ``(C,) int32`` the agent whose view restricts participation (−1: no restriction).
         local: ``(C,) bool`` evaluations of an agent alone, where an environment may relax
             coupling (the rover's P under coupling k counts k as 1).
     """
     check_structure(structure)
-    n = n_agents
+    n = num_agents
     ones = np.ones((1, n), np.int32)
     removed = 1 - np.eye(n, dtype=np.int32)
     alone = np.eye(n, dtype=np.int32)
@@ -82,11 +82,11 @@ def dpp_select(difference: Array, dpp_values: Array) -> Array:
     """D++ selection rule of SPEC (after Rahmattalabi et al. 2016).
 
     Args:
-        difference: ``(n_agents,)`` D_i.
-        dpp_values: ``(n_agents, n_agents − 1)`` D++_i(n) for n = 1..N − 1.
+        difference: ``(num_agents,)`` D_i.
+        dpp_values: ``(num_agents, num_agents − 1)`` D++_i(n) for n = 1..N − 1.
 
     Returns:
-        ``(n_agents,)``: D_i if D++_i(N − 1) ≤ D_i, else the first D++_i(n) that exceeds D_i.
+        ``(num_agents,)``: D_i if D++_i(N − 1) ≤ D_i, else the first D++_i(n) that exceeds D_i.
     """
     if dpp_values.shape[-1] == 0:
         return difference
@@ -97,12 +97,12 @@ def dpp_select(difference: Array, dpp_values: Array) -> Array:
     return jnp.where(top <= difference, difference, chosen)
 
 
-def credit_from_values(structure: str, values: Array, n_agents: int) -> Array:
-    """Each agent's credit ``(n_agents,)`` from the counterfactual objective values ``(C,)``.
+def credit_from_values(structure: str, values: Array, num_agents: int) -> Array:
+    """Each agent's credit ``(num_agents,)`` from the counterfactual objective values ``(C,)``.
 
     ``values`` are ordered as :func:`counterfactuals` lists them.
     """
-    n = n_agents
+    n = num_agents
     if structure == "global":
         return jnp.broadcast_to(values[0], (n,))
     if structure == "local":
@@ -127,21 +127,21 @@ def episodic_credit(
     structure: str,
     objective: Objective,
     summary: Any,
-    n_agents: int,
+    num_agents: int,
     participation: ParticipationFn | None = None,
     local_objective: Objective | None = None,
 ) -> Array:
-    """Episodic credit ``(n_agents,)`` of ``structure`` by vmapped objective evaluations.
+    """Episodic credit ``(num_agents,)`` of ``structure`` by vmapped objective evaluations.
 
     Args:
         structure: one of :data:`REWARD_STRUCTURES`.
         objective: ``objective(summary, agent_weights (n,), participation) -> ()``.
         summary: what the episode left (a pytree the objective reads).
-        n_agents: team size.
+        num_agents: team size.
         participation: ``participation(summary, viewer ()) -> masks`` (needed for D(PO)).
         local_objective: objective used for agents alone (defaults to ``objective``).
     """
-    weights, viewer, local = counterfactuals(structure, n_agents)
+    weights, viewer, local = counterfactuals(structure, num_agents)
     weights_j = jnp.asarray(weights)
     if structure == "difference_po":
         if participation is None:
@@ -157,15 +157,15 @@ def episodic_credit(
         values = jax.vmap(lambda w: alone_fn(summary, w))(weights_j)
     else:
         values = jax.vmap(lambda w: objective(summary, w, None))(weights_j)
-    return credit_from_values(structure, values, n_agents)
+    return credit_from_values(structure, values, num_agents)
 
 
-def per_step_from_running(structure: str, running_values: Array, n_agents: int) -> Array:
-    """Per-step rewards ``(T, n_agents)`` from running counterfactual values ``(T, C)``.
+def per_step_from_running(structure: str, running_values: Array, num_agents: int) -> Array:
+    """Per-step rewards ``(T, num_agents)`` from running counterfactual values ``(T, C)``.
 
     ``running_values[t]`` is each counterfactual's objective over steps 1..t+1; the rewards
     telescope, so their sum over t equals the episodic credit.
     """
-    credit = jax.vmap(lambda v: credit_from_values(structure, v, n_agents))(running_values)
+    credit = jax.vmap(lambda v: credit_from_values(structure, v, num_agents))(running_values)
     previous = jnp.concatenate([jnp.zeros_like(credit[:1]), credit[:-1]])
     return credit - previous

@@ -67,7 +67,7 @@ def run_cell(
              "evaluation": {                       # greedy, the fixed evaluation episodes
                  "deterministic": true, "eval_seed": 1234, "episodes": 8,
                  "return": [S],                    # mean over agents and episodes
-                 "return_per_agent": [S][n_agents],
+                 "return_per_agent": [S][num_agents],
                  "length": [S], "forbidden_actions": [S] (totals),
                  "info": {"objective": [S], ...}},  # every info field's mean
              "evaluation_stochastic": {...},       # only with stochastic=True

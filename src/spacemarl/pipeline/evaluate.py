@@ -81,7 +81,7 @@ class Evaluation:
     """The evaluation of ``S`` policies (seeds) on ``E`` fixed episodes.
 
     Attributes:
-        returns: ``(S, E, n_agents)`` undiscounted episode returns.
+        returns: ``(S, E, num_agents)`` undiscounted episode returns.
         lengths: ``(S, E) int32`` episode lengths.
         forbidden_actions: ``(S, E) int32`` actions the mask forbade that alive agents took.
         info: the environment's final info of every episode (leaves ``(S, E, …)``).
@@ -104,7 +104,7 @@ class Evaluation:
 
         Returns:
             ``return`` ``(S,)`` mean return over agents and episodes; ``return_per_agent``
-            ``(S, n_agents)``; ``length`` ``(S,)`` mean episode length; ``forbidden_actions``
+            ``(S, num_agents)``; ``length`` ``(S,)`` mean episode length; ``forbidden_actions``
             ``(S,)`` total over the episodes; ``info`` ``{field: (S,)}`` each info field's mean
             over episodes (and agents, for per-agent fields); ``deterministic``,
             ``eval_seed``, ``episodes``.

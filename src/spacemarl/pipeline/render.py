@@ -72,7 +72,7 @@ def frames(
 
 
 def random_actions(env: MultiAgentEnv[Any, Any], params: Any, key: Array, mask: Array) -> Array:
-    """Uniform random team actions ``(n_agents, …)`` within every agent's ``mask`` row."""
+    """Uniform random team actions ``(num_agents, …)`` within every agent's ``mask`` row."""
     spec = env.action_spec(params)
     keys = jax.random.split(key, env.num_agents)
     return jax.vmap(spec.sample)(keys, mask)

@@ -19,7 +19,7 @@ class EvalResult:
     """Totals of evaluation episodes (leading axis: one per key).
 
     Attributes:
-        returns: ``(E, n_agents)`` undiscounted returns.
+        returns: ``(E, num_agents)`` undiscounted returns.
         lengths: ``(E,) int32`` episode lengths.
         forbidden_actions: ``(E,) int32`` actions taken that the mask forbade.
         info: the environment's final info of each episode (leaves ``(E, …)``).

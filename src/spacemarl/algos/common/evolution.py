@@ -63,7 +63,7 @@ class NetworkTeam:
 
     Built by :meth:`for_env` from any environment with a flat Box observation and a bounded Box
     or Discrete action spec. With ``agent_ids`` each agent's observation gets its one-hot id
-    appended (``obs_dim + n_agents`` inputs), so one shared network can still tell agents apart.
+    appended (``obs_dim + num_agents`` inputs), so one shared network can still tell agents apart.
 
     Attributes:
         env: the environment.
@@ -88,7 +88,7 @@ class NetworkTeam:
         agent_ids: bool = False,
         owner: str = "learner",
     ) -> NetworkTeam:
-        """An ``obs_dim (+ n_agents) → hidden_size → action_dim`` network for ``env``.
+        """An ``obs_dim (+ num_agents) → hidden_size → action_dim`` network for ``env``.
 
         Raises ``TypeError`` naming ``owner`` if the observation is not a flat Box.
         """
@@ -103,10 +103,10 @@ class NetworkTeam:
         return cls(env, network, action_spec, activation, agent_ids)
 
     def actions(self, team: Array, obs: Array, mask: Array | None = None) -> Array:
-        """The team's actions: ``team (n_agents, num_params)``, ``obs (n_agents, obs_dim)``.
+        """The team's actions: ``team (num_agents, num_params)``, ``obs (num_agents, obs_dim)``.
 
         A Box action is the network output mapped into the bounds (:func:`output_to_action`);
-        a Discrete action is the largest output among the actions ``mask (n_agents, n_actions)``
+        a Discrete action is the largest output among the actions ``mask (num_agents, n_actions)``
         allows (all of them when ``mask`` is ``None``).
         """
         if self.agent_ids:
@@ -117,7 +117,7 @@ class NetworkTeam:
         return output_to_action(out, self.action_spec, self.activation)
 
     def act(self, team: Array) -> Act:
-        """``team (n_agents, num_params)`` → the deterministic team :data:`Act` (the key is
+        """``team (num_agents, num_params)`` → the deterministic team :data:`Act` (the key is
         unused; the carry is passed through)."""
 
         def act(obs: Array, key: Array, mask: Array, carry: Any) -> tuple[Array, Any]:
@@ -132,7 +132,7 @@ class NetworkTeam:
         return jax.vmap(lambda k: play_episode(self.env, env_params, act, k))(keys)
 
     def evaluate(self, team: Array, env_params: Any, keys: Array) -> tuple[Array, Array]:
-        """Mean credit ``(n_agents,)`` and mean objective ``()`` of ``team`` over ``keys (E, 2)``.
+        """Mean credit ``(num_agents,)`` and mean objective ``()`` of ``team`` over ``keys (E, 2)``.
 
         The credit is each agent's summed per-step reward (the environment's reward structure);
         the objective is the system objective the environment reports as ``info.objective``.

@@ -12,7 +12,7 @@ Conventions, for a rollout of ``T`` steps (time first; any trailing batch axes):
   episode; a truncated step still bootstraps from ``next_values[t]``.
 
 ``terminated`` and ``done`` may have fewer trailing axes than ``rewards`` (e.g. ``(T, E)``
-against ``(T, E, n_agents)``); they are broadcast from the left.
+against ``(T, E, num_agents)``); they are broadcast from the left.
 """
 
 from __future__ import annotations

@@ -23,7 +23,7 @@ class EpisodeResult:
     """One episode's totals.
 
     Attributes:
-        returns: ``(n_agents,)`` undiscounted sum of rewards until the episode ended.
+        returns: ``(num_agents,)`` undiscounted sum of rewards until the episode ended.
         length: ``() int32`` steps until it ended.
         info: the environment's metrics at the episode's last step.
         forbidden: ``() int32`` actions the mask forbade that alive agents took (discrete

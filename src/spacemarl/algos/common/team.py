@@ -2,7 +2,7 @@
 
 With ``share_parameters`` every agent uses the same weights (optionally told apart by a one-hot
 agent id appended to its observation); without it each agent has its own weights, stacked on a
-leading ``n_agents`` axis and applied with ``vmap`` — independent learners.
+leading ``num_agents`` axis and applied with ``vmap`` — independent learners.
 """
 
 from __future__ import annotations
@@ -56,7 +56,7 @@ class TeamNetwork:
         return self.obs_dim + (self.num_agents if self.agent_ids else 0)
 
     def init(self, key: Array) -> Any:
-        """Fresh parameters: one set, or ``n_agents`` sets stacked on a leading axis."""
+        """Fresh parameters: one set, or ``num_agents`` sets stacked on a leading axis."""
         dummy = jnp.zeros((self.input_dim,), jnp.float32)
         if self.share_parameters:
             return self.module.init(key, dummy)
@@ -64,7 +64,7 @@ class TeamNetwork:
         return jax.vmap(self.module.init, in_axes=(0, None))(keys, dummy)
 
     def apply(self, params: Any, obs: Array) -> Any:
-        """Outputs for ``obs (…, n_agents, obs_dim)``: every leaf is ``(…, n_agents, *out)``."""
+        """Outputs for ``obs (…, num_agents, obs_dim)``: every leaf is ``(…, num_agents, *out)``."""
         x = obs
         if self.agent_ids:
             ids = jnp.broadcast_to(

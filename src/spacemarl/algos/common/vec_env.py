@@ -32,7 +32,7 @@ def reset_envs(
 def step_envs(
     env: MultiAgentEnv[Any, Any], key: Array, states: Any, actions: Array, params: Any
 ) -> tuple[Any, TimeStep]:
-    """Step (with auto-reset) every environment; ``actions (num_envs, n_agents, …)``."""
+    """Step (with auto-reset) every environment; ``actions (num_envs, num_agents, …)``."""
     num_envs = actions.shape[0]
     keys = jax.random.split(key, num_envs)
     return jax.vmap(env.step, in_axes=(0, 0, 0, None))(keys, states, actions, params)
@@ -51,10 +51,10 @@ class EpisodeTracker:
     (:class:`~spacemarl.algos.api.EpisodeMetrics`) and starts the next window.
 
     Attributes:
-        running_return: ``(num_envs, n_agents)`` undiscounted return of the episode in progress.
+        running_return: ``(num_envs, num_agents)`` undiscounted return of the episode in progress.
         running_length: ``(num_envs,) int32`` its steps so far.
         window_finished: ``() int32`` episodes finished in this window.
-        window_return: ``(n_agents,)`` sum of their returns.
+        window_return: ``(num_agents,)`` sum of their returns.
         window_length: ``()`` sum of their lengths.
         window_info: the environment's info, every leaf ``float32``: sum of their final infos.
         last: the last window's metrics in which some episode finished (repeated otherwise).
@@ -91,7 +91,7 @@ class EpisodeTracker:
         )
 
     def update(self, timestep: TimeStep) -> EpisodeTracker:
-        """Add one vectorised step's ``timestep`` (``reward (num_envs, n_agents)``, ``done
+        """Add one vectorised step's ``timestep`` (``reward (num_envs, num_agents)``, ``done
         (num_envs,)``, ``info`` leaves ``(num_envs, …)``)."""
         done = timestep.done
         ret = self.running_return + timestep.reward
@@ -146,7 +146,7 @@ def episode_metrics(returns: Array, lengths: Array, info: Any) -> EpisodeMetrics
     """:class:`EpisodeMetrics` of a batch of whole episodes (evolution learners).
 
     Args:
-        returns: ``(E, n_agents)`` episode returns; lengths: ``(E,)``; info: final infos with
+        returns: ``(E, num_agents)`` episode returns; lengths: ``(E,)``; info: final infos with
             leaves ``(E, …)``.
     """
     return EpisodeMetrics(

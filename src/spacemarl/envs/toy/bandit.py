@@ -31,9 +31,11 @@ class BanditParams:
     """Numeric parameters of the bandit (every field vmappable)."""
 
     arm_means: Any = param(
-        np.zeros((0, 0), np.float32), "(n_agents, n_arms) mean reward of every arm"
+        np.zeros((0, 0), np.float32), "(num_agents, n_arms) mean reward of every arm"
     )
-    arm_mask: Any = param(np.ones((0, 0), bool), "(n_agents, n_arms) True where an arm is allowed")
+    arm_mask: Any = param(
+        np.ones((0, 0), bool), "(num_agents, n_arms) True where an arm is allowed"
+    )
     reward_noise: float = param(0.1, "std of the Gaussian noise on a pulled arm's reward", low=0.0)
 
 
@@ -49,8 +51,8 @@ class BanditMetrics:
     """Per-step metrics.
 
     Attributes:
-        best_arm_pulled: ``(n_agents,) bool`` each agent pulled its best allowed arm.
-        forbidden_pulled: ``(n_agents,) bool`` each agent pulled a forbidden arm.
+        best_arm_pulled: ``(num_agents,) bool`` each agent pulled its best allowed arm.
+        forbidden_pulled: ``(num_agents,) bool`` each agent pulled a forbidden arm.
     """
 
     best_arm_pulled: Array
@@ -58,7 +60,7 @@ class BanditMetrics:
 
 
 class BanditEnv(MultiAgentEnv[BanditState, BanditParams]):
-    """One-step bandit for ``n_agents`` independent agents with ``n_arms`` arms each.
+    """One-step bandit for ``num_agents`` independent agents with ``n_arms`` arms each.
 
     Observation: ``(1,)`` constant 1. Action: ``Discrete(n_arms)``. ``max_steps`` is 1 and the
     one step terminates the episode.
@@ -66,16 +68,16 @@ class BanditEnv(MultiAgentEnv[BanditState, BanditParams]):
 
     name = "bandit"
 
-    def __init__(self, n_agents: int = 1, n_arms: int = 4) -> None:
-        check_int("BanditEnv", "n_agents", n_agents, 1, 1024)
+    def __init__(self, num_agents: int = 1, n_arms: int = 4) -> None:
+        check_int("BanditEnv", "num_agents", num_agents, 1, 1024)
         check_int("BanditEnv", "n_arms", n_arms, 2, 1024)
-        self.num_agents = n_agents
+        self.num_agents = num_agents
         self.n_arms = n_arms
         self.max_steps = 1
 
     # -- parameters ------------------------------------------------------------------------
     def default_means(self) -> np.ndarray:
-        """``(n_agents, n_arms)``: means ``(1, …, n_arms) / n_arms``, rolled by the agent index,
+        """``(num_agents, n_arms)``: means ``(1, …, n_arms) / n_arms``, rolled by the agent index,
         so agent ``i``'s best arm is ``(n_arms − 1 + i) mod n_arms``."""
         base = np.arange(1, self.n_arms + 1, dtype=np.float32) / self.n_arms
         return np.stack([np.roll(base, i) for i in range(self.num_agents)]).astype(np.float32)
@@ -104,12 +106,12 @@ class BanditEnv(MultiAgentEnv[BanditState, BanditParams]):
         return self.make_params()
 
     def best_arms(self, params: BanditParams) -> np.ndarray:
-        """``(n_agents,) int``: each agent's best allowed arm (the known answer)."""
+        """``(num_agents,) int``: each agent's best allowed arm (the known answer)."""
         means = np.where(np.asarray(params.arm_mask), np.asarray(params.arm_means), -np.inf)
         return np.argmax(means, axis=1)
 
     def optimal_return(self, params: BanditParams) -> np.ndarray:
-        """``(n_agents,)`` expected return of pulling the best allowed arm."""
+        """``(num_agents,)`` expected return of pulling the best allowed arm."""
         means = np.where(np.asarray(params.arm_mask), np.asarray(params.arm_means), -np.inf)
         return np.max(means, axis=1)
 
@@ -123,7 +125,7 @@ class BanditEnv(MultiAgentEnv[BanditState, BanditParams]):
         return Discrete(self.n_arms)
 
     def global_state(self, state: BanditState, params: BanditParams) -> Array:
-        """``(n_agents, 1)``: the constant observation."""
+        """``(num_agents, 1)``: the constant observation."""
         return jnp.ones((self.num_agents, 1), jnp.float32)
 
     # -- dynamics --------------------------------------------------------------------------
@@ -154,7 +156,7 @@ class BanditEnv(MultiAgentEnv[BanditState, BanditParams]):
     def step_env(
         self, key: Array, state: BanditState, actions: Array, params: BanditParams
     ) -> tuple[BanditState, TimeStep]:
-        """Pull ``actions (n_agents,) int32``; the episode terminates."""
+        """Pull ``actions (num_agents,) int32``; the episode terminates."""
         agents = jnp.arange(self.num_agents)
         means = jnp.asarray(params.arm_means, jnp.float32)
         mask = jnp.asarray(params.arm_mask, bool)
@@ -169,16 +171,16 @@ class BanditEnv(MultiAgentEnv[BanditState, BanditParams]):
 def preset_settings(preset: str) -> dict[str, Any]:
     """Constructor settings of a bandit preset (``masked`` also forbids each agent's best arm)."""
     if preset == "single":
-        return {"n_agents": 1, "n_arms": 4}
+        return {"num_agents": 1, "n_arms": 4}
     if preset == "team":
-        return {"n_agents": 3, "n_arms": 4}
+        return {"num_agents": 3, "n_arms": 4}
     if preset == "masked":
-        return {"n_agents": 2, "n_arms": 4}
+        return {"num_agents": 2, "n_arms": 4}
     raise ValueError(f"bandit: unknown preset {preset!r}; expected one of {PRESETS}")
 
 
 def make_bandit(preset: str = "single", **overrides: Any) -> tuple[BanditEnv, BanditParams]:
-    """Build a bandit preset; ``overrides`` set ``n_agents``/``n_arms`` or parameter fields.
+    """Build a bandit preset; ``overrides`` set ``num_agents``/``n_arms`` or parameter fields.
 
     Presets: ``single`` (1 agent, 4 arms), ``team`` (3 agents whose best arms differ) and
     ``masked`` (2 agents whose best arm is forbidden, so the answer is the second-best arm).
@@ -187,13 +189,13 @@ def make_bandit(preset: str = "single", **overrides: Any) -> tuple[BanditEnv, Ba
     fields = {f.name for f in dataclasses.fields(BanditParams)}
     param_kwargs: dict[str, Any] = {}
     for name, value in overrides.items():
-        if name in ("n_agents", "n_arms"):
+        if name in ("num_agents", "n_arms"):
             env_kwargs[name] = value
         elif name in fields:
             param_kwargs[name] = value
         else:
             raise ValueError(
-                f"bandit: unknown setting {name!r}; constructor arguments ('n_agents', "
+                f"bandit: unknown setting {name!r}; constructor arguments ('num_agents', "
                 f"'n_arms'), parameters {tuple(sorted(fields))}"
             )
     env = BanditEnv(**env_kwargs)

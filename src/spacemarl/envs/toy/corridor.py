@@ -46,7 +46,7 @@ class CorridorState:
     """State of a corridor episode.
 
     Attributes:
-        positions: ``(n_agents,) int32`` cell of every agent.
+        positions: ``(num_agents,) int32`` cell of every agent.
         time: ``() int32`` steps taken.
     """
 
@@ -59,8 +59,8 @@ class CorridorMetrics:
     """Per-step metrics.
 
     Attributes:
-        at_goal: ``(n_agents,) bool`` agents at their goal after the step.
-        forbidden_taken: ``(n_agents,) bool`` agents that chose a forbidden action this step.
+        at_goal: ``(num_agents,) bool`` agents at their goal after the step.
+        forbidden_taken: ``(num_agents,) bool`` agents that chose a forbidden action this step.
     """
 
     at_goal: Array
@@ -68,18 +68,18 @@ class CorridorMetrics:
 
 
 class CorridorEnv(MultiAgentEnv[CorridorState, CorridorParams]):
-    """The corridor for ``n_agents`` agents, each in its own lane.
+    """The corridor for ``num_agents`` agents, each in its own lane.
 
     Observation: one-hot of the agent's cell, ``(length,)``. Action: ``Discrete(3)``.
     """
 
     name = "corridor"
 
-    def __init__(self, n_agents: int = 1, length: int = 5, max_steps: int = 20) -> None:
-        check_int("CorridorEnv", "n_agents", n_agents, 1, 1024)
+    def __init__(self, num_agents: int = 1, length: int = 5, max_steps: int = 20) -> None:
+        check_int("CorridorEnv", "num_agents", num_agents, 1, 1024)
         check_int("CorridorEnv", "length", length, 2, 10_000)
         check_int("CorridorEnv", "max_steps", max_steps, 1, 1_000_000)
-        self.num_agents = n_agents
+        self.num_agents = num_agents
         self.length = length
         self.max_steps = max_steps
 
@@ -135,7 +135,7 @@ class CorridorEnv(MultiAgentEnv[CorridorState, CorridorParams]):
         return Discrete(3)
 
     def global_state(self, state: CorridorState, params: CorridorParams) -> Array:
-        """``(n_agents, n_agents)``: every agent's position divided by the goal cell."""
+        """``(num_agents, num_agents)``: every agent's position divided by the goal cell."""
         row = state.positions.astype(jnp.float32) / self.goal
         return jnp.broadcast_to(row, (self.num_agents, self.num_agents))
 
@@ -174,7 +174,7 @@ class CorridorEnv(MultiAgentEnv[CorridorState, CorridorParams]):
     def step_env(
         self, key: Array, state: CorridorState, actions: Array, params: CorridorParams
     ) -> tuple[CorridorState, TimeStep]:
-        """Move every agent not yet at its goal; ``actions (n_agents,) int32``."""
+        """Move every agent not yet at its goal; ``actions (num_agents,) int32``."""
         del key
         pos = state.positions
         active = pos < self.goal
@@ -194,22 +194,22 @@ class CorridorEnv(MultiAgentEnv[CorridorState, CorridorParams]):
 def make_corridor(preset: str = "default", **overrides: Any) -> tuple[CorridorEnv, CorridorParams]:
     """Build a corridor preset: ``default`` (1 agent) or ``team`` (2 agents, own lanes).
 
-    ``overrides`` set constructor arguments (``n_agents``, ``length``, ``max_steps``) or
+    ``overrides`` set constructor arguments (``num_agents``, ``length``, ``max_steps``) or
     parameter fields.
     """
     if preset not in PRESETS:
         raise ValueError(f"corridor: unknown preset {preset!r}; expected one of {PRESETS}")
-    env_kwargs: dict[str, Any] = {"n_agents": 1 if preset == "default" else 2}
+    env_kwargs: dict[str, Any] = {"num_agents": 1 if preset == "default" else 2}
     fields = {f.name for f in dataclasses.fields(CorridorParams)}
     param_kwargs: dict[str, Any] = {}
     for name, value in overrides.items():
-        if name in ("n_agents", "length", "max_steps"):
+        if name in ("num_agents", "length", "max_steps"):
             env_kwargs[name] = value
         elif name in fields:
             param_kwargs[name] = value
         else:
             raise ValueError(
-                f"corridor: unknown setting {name!r}; constructor arguments ('n_agents', "
+                f"corridor: unknown setting {name!r}; constructor arguments ('num_agents', "
                 f"'length', 'max_steps'), parameters {tuple(sorted(fields))}"
             )
     env = CorridorEnv(**env_kwargs)

@@ -57,7 +57,7 @@ class MatrixGameParams:
     """Numeric parameters of the matrix game (every field vmappable)."""
 
     payoff: Any = param(
-        np.zeros((0, 0), np.float32), "(n_actions,) * n_agents team payoff of every joint action"
+        np.zeros((0, 0), np.float32), "(n_actions,) * num_agents team payoff of every joint action"
     )
     reward_noise: float = param(0.0, "std of Gaussian noise added to the paid payoff", low=0.0)
 
@@ -83,7 +83,7 @@ class MatrixGameMetrics:
 
 
 class MatrixGameEnv(MultiAgentEnv[MatrixGameState, MatrixGameParams]):
-    """A one-step cooperative game of ``n_agents`` agents with ``n_actions`` actions each.
+    """A one-step cooperative game of ``num_agents`` agents with ``n_actions`` actions each.
 
     Observation: ``(1,)`` constant 1. Action: ``Discrete(n_actions)``. Reward: the team payoff,
     the same for every agent. ``max_steps`` is 1 and the step terminates the episode.
@@ -91,16 +91,16 @@ class MatrixGameEnv(MultiAgentEnv[MatrixGameState, MatrixGameParams]):
 
     name = "matrix_game"
 
-    def __init__(self, n_agents: int = 2, n_actions: int = 3) -> None:
-        check_int("MatrixGameEnv", "n_agents", n_agents, 1, 8)
+    def __init__(self, num_agents: int = 2, n_actions: int = 3) -> None:
+        check_int("MatrixGameEnv", "num_agents", num_agents, 1, 8)
         check_int("MatrixGameEnv", "n_actions", n_actions, 2, 64)
-        self.num_agents = n_agents
+        self.num_agents = num_agents
         self.num_choices = n_actions  # per agent (``n_actions(params)`` is the base's method)
         self.max_steps = 1
 
     # -- parameters ------------------------------------------------------------------------
     def make_params(self, **fields: Any) -> MatrixGameParams:
-        """Validated parameters; ``payoff`` must have shape ``(n_actions,) * n_agents``."""
+        """Validated parameters; ``payoff`` must have shape ``(n_actions,) * num_agents``."""
         shape = (self.num_choices,) * self.num_agents
         if "payoff" not in fields:
             raise ValueError(f"MatrixGameParams.payoff is required, shape {shape}")
@@ -133,7 +133,7 @@ class MatrixGameEnv(MultiAgentEnv[MatrixGameState, MatrixGameParams]):
         return [tuple(int(i) for i in a) for a in np.argwhere(payoff == payoff.max())]
 
     def mean_payoff_vs_uniform(self, params: MatrixGameParams) -> np.ndarray:
-        """``(n_agents, n_actions)``: each agent's expected payoff of each of its actions when
+        """``(num_agents, n_actions)``: each agent's expected payoff of each of its actions when
         its team-mates act uniformly at random — what an independent learner first sees."""
         payoff = np.asarray(params.payoff, np.float64)
         axes = range(self.num_agents)
@@ -167,7 +167,7 @@ class MatrixGameEnv(MultiAgentEnv[MatrixGameState, MatrixGameParams]):
         return Discrete(self.num_choices)
 
     def global_state(self, state: MatrixGameState, params: MatrixGameParams) -> Array:
-        """``(n_agents, 1)``: the constant observation (the game has one state)."""
+        """``(num_agents, 1)``: the constant observation (the game has one state)."""
         return jnp.ones((self.num_agents, 1), jnp.float32)
 
     def team_state(self, global_state: Array, params: MatrixGameParams) -> Array:
@@ -200,7 +200,7 @@ class MatrixGameEnv(MultiAgentEnv[MatrixGameState, MatrixGameParams]):
     def step_env(
         self, key: Array, state: MatrixGameState, actions: Array, params: MatrixGameParams
     ) -> tuple[MatrixGameState, TimeStep]:
-        """Pay the team the payoff of ``actions (n_agents,) int32``; the episode terminates."""
+        """Pay the team the payoff of ``actions (num_agents,) int32``; the episode terminates."""
         payoff = jnp.asarray(params.payoff, jnp.float32)
         joint = jnp.clip(actions.astype(jnp.int32), 0, self.num_choices - 1)
         value = payoff[tuple(joint[i] for i in range(self.num_agents))]
@@ -211,7 +211,7 @@ class MatrixGameEnv(MultiAgentEnv[MatrixGameState, MatrixGameParams]):
 
 
 def optimal_policy(env: MatrixGameEnv, state: MatrixGameState, params: MatrixGameParams) -> Array:
-    """The first optimal joint action ``(n_agents,) int32`` (the registry's heuristic)."""
+    """The first optimal joint action ``(num_agents,) int32`` (the registry's heuristic)."""
     del state
     payoff = jnp.asarray(params.payoff)
     flat = jnp.argmax(jnp.reshape(payoff, (-1,)))
@@ -223,13 +223,13 @@ def make_matrix_game(
 ) -> tuple[MatrixGameEnv, MatrixGameParams]:
     """Build a matrix-game preset (``climbing`` or ``penalty``: two agents, three actions).
 
-    ``overrides`` set ``n_agents``/``n_actions`` (then ``payoff`` must be given, of the new
+    ``overrides`` set ``num_agents``/``n_actions`` (then ``payoff`` must be given, of the new
     shape) or parameter fields (``payoff``, ``reward_noise``).
     """
     if preset not in PRESETS:
         raise ValueError(f"matrix_game: unknown preset {preset!r}; expected one of {PRESETS}")
     env_kwargs, param_kwargs = split_settings(
-        "matrix_game", overrides, ("n_agents", "n_actions"), MatrixGameParams
+        "matrix_game", overrides, ("num_agents", "n_actions"), MatrixGameParams
     )
     env = MatrixGameEnv(**env_kwargs)
     if "payoff" not in param_kwargs:

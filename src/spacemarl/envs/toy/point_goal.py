@@ -50,8 +50,8 @@ class PointGoalState:
     """State of a point-to-goal episode.
 
     Attributes:
-        positions: ``(n_agents, 2) float32`` in ``[−1, 1]²``.
-        goals: ``(n_agents, 2) float32`` in ``[−1, 1]²``.
+        positions: ``(num_agents, 2) float32`` in ``[−1, 1]²``.
+        goals: ``(num_agents, 2) float32`` in ``[−1, 1]²``.
         time: ``() int32`` steps taken.
     """
 
@@ -65,7 +65,7 @@ class PointGoalMetrics:
     """Per-step metrics.
 
     Attributes:
-        distance: ``(n_agents,) float32`` each agent's distance to its goal after the step.
+        distance: ``(num_agents,) float32`` each agent's distance to its goal after the step.
     """
 
     distance: Array
@@ -75,16 +75,16 @@ class PointGoalEnv(MultiAgentEnv[PointGoalState, PointGoalParams]):
     """Points that move to their own goals: ``Box(−1, 1, (2,))`` actions, reward −distance.
 
     Args:
-        n_agents: team size.
+        num_agents: team size.
         max_steps: the episode's length (a truncation).
     """
 
     name = "point_goal"
 
-    def __init__(self, n_agents: int = 1, max_steps: int = 10) -> None:
-        check_int("PointGoalEnv", "n_agents", n_agents, 1, 1024)
+    def __init__(self, num_agents: int = 1, max_steps: int = 10) -> None:
+        check_int("PointGoalEnv", "num_agents", num_agents, 1, 1024)
         check_int("PointGoalEnv", "max_steps", max_steps, 1, 100_000)
-        self.num_agents = n_agents
+        self.num_agents = num_agents
         self.max_steps = max_steps
 
     # -- parameters ------------------------------------------------------------------------
@@ -98,7 +98,7 @@ class PointGoalEnv(MultiAgentEnv[PointGoalState, PointGoalParams]):
 
     # -- known answers -----------------------------------------------------------------------
     def optimal_return(self, state: PointGoalState, params: PointGoalParams) -> Array:
-        """``(n_agents,)`` the optimal undiscounted return from ``state`` (a fresh episode's, or
+        """``(num_agents,)`` the optimal undiscounted return from ``state`` (a fresh episode's, or
         any state: the remaining ``max_steps − time`` steps), jittable."""
         offset = jnp.abs(state.goals - state.positions)  # (N, 2)
         steps = jnp.arange(1, self.max_steps + 1, dtype=jnp.float32)  # (T,)
@@ -117,12 +117,12 @@ class PointGoalEnv(MultiAgentEnv[PointGoalState, PointGoalParams]):
         return Box(-1.0, 1.0, (2,))
 
     def global_state(self, state: PointGoalState, params: PointGoalParams) -> Array:
-        """``(n_agents, 4 · n_agents)``: every agent's ``[p, g]``, in every row."""
+        """``(num_agents, 4 · num_agents)``: every agent's ``[p, g]``, in every row."""
         row = jnp.concatenate([state.positions, state.goals], axis=-1).reshape(-1)
         return jnp.broadcast_to(row, (self.num_agents, row.shape[0]))
 
     def team_state(self, global_state: Array, params: PointGoalParams) -> Array:
-        """``(4 · n_agents,)``: every agent's ``[p, g]`` (the rows are all the same)."""
+        """``(4 · num_agents,)``: every agent's ``[p, g]`` (the rows are all the same)."""
         return global_state[0]
 
     # -- dynamics --------------------------------------------------------------------------
@@ -157,7 +157,7 @@ class PointGoalEnv(MultiAgentEnv[PointGoalState, PointGoalParams]):
     def step_env(
         self, key: Array, state: PointGoalState, actions: Array, params: PointGoalParams
     ) -> tuple[PointGoalState, TimeStep]:
-        """Move by ``speed · clip(actions (n_agents, 2))``; reward −distance to the goal."""
+        """Move by ``speed · clip(actions (num_agents, 2))``; reward −distance to the goal."""
         del key
         move = params.speed * jnp.clip(actions.astype(jnp.float32), -1.0, 1.0)
         positions = jnp.clip(state.positions + move, -1.0, 1.0)
@@ -167,7 +167,7 @@ class PointGoalEnv(MultiAgentEnv[PointGoalState, PointGoalParams]):
 
 
 def optimal_policy(env: PointGoalEnv, state: PointGoalState, params: PointGoalParams) -> Array:
-    """``(n_agents, 2)`` the optimal actions ``clip((g − p) / speed, −1, 1)`` (the registry's
+    """``(num_agents, 2)`` the optimal actions ``clip((g − p) / speed, −1, 1)`` (the registry's
     heuristic; it attains :meth:`PointGoalEnv.optimal_return`)."""
     del env
     return jnp.clip((state.goals - state.positions) / params.speed, -1.0, 1.0)
@@ -177,12 +177,12 @@ def make_point_goal(
     preset: str = "single", **overrides: Any
 ) -> tuple[PointGoalEnv, PointGoalParams]:
     """Build a preset: ``single`` (1 agent) or ``team`` (3 agents, each its own goal), both
-    10 steps at speed 0.2; ``overrides`` set ``n_agents``, ``max_steps`` or ``speed``."""
+    10 steps at speed 0.2; ``overrides`` set ``num_agents``, ``max_steps`` or ``speed``."""
     if preset not in PRESETS:
         raise ValueError(f"point_goal: unknown preset {preset!r}; expected one of {PRESETS}")
     env_kwargs, param_kwargs = split_settings(
-        "point_goal", overrides, ("n_agents", "max_steps"), PointGoalParams
+        "point_goal", overrides, ("num_agents", "max_steps"), PointGoalParams
     )
-    env_kwargs = {"n_agents": 1 if preset == "single" else 3, **env_kwargs}
+    env_kwargs = {"num_agents": 1 if preset == "single" else 3, **env_kwargs}
     env = PointGoalEnv(**env_kwargs)
     return env, env.make_params(**param_kwargs)

@@ -1,6 +1,6 @@
 """A task where some agents die early and can only be credited posthumously (MA-POCA's case).
 
-``n_agents`` agents; the first ``n_pioneers`` of them are *pioneers*. On the first step every
+``num_agents`` agents; the first ``n_pioneers`` of them are *pioneers*. On the first step every
 agent acts; each pioneer's action is a decision worth ``decision_payoff[action]``, and right
 after it the pioneers are removed (``alive`` False for the rest of the episode; the step that
 removes them has ``final_alive`` False for them). The survivors go on for ``horizon − 1`` more
@@ -57,7 +57,7 @@ class PosthumousState:
     """State of an episode.
 
     Attributes:
-        alive: ``(n_agents,) bool`` pioneers are False after the first step.
+        alive: ``(num_agents,) bool`` pioneers are False after the first step.
         pending: ``() float32`` the team reward the pioneers' decisions will pay (0 before).
         decided: ``() bool`` the decisions were made.
         time: ``() int32`` steps taken.
@@ -86,7 +86,7 @@ class PosthumousEnv(MultiAgentEnv[PosthumousState, PosthumousParams]):
     """Pioneers decide, die, and the team is paid for their decision later.
 
     Args:
-        n_agents: team size (pioneers included).
+        num_agents: team size (pioneers included).
         n_pioneers: how many of the first agents decide and die after the first step.
         horizon: steps per episode (≥ 2: the reward is paid after the pioneers' death).
         n_actions: decisions per pioneer (the length of ``decision_payoff``).
@@ -95,13 +95,13 @@ class PosthumousEnv(MultiAgentEnv[PosthumousState, PosthumousParams]):
     name = "posthumous"
 
     def __init__(
-        self, n_agents: int = 2, n_pioneers: int = 1, horizon: int = 3, n_actions: int = 2
+        self, num_agents: int = 2, n_pioneers: int = 1, horizon: int = 3, n_actions: int = 2
     ) -> None:
-        check_int("PosthumousEnv", "n_agents", n_agents, 2, 1024)
-        check_int("PosthumousEnv", "n_pioneers", n_pioneers, 1, n_agents - 1)
+        check_int("PosthumousEnv", "num_agents", num_agents, 2, 1024)
+        check_int("PosthumousEnv", "n_pioneers", n_pioneers, 1, num_agents - 1)
         check_int("PosthumousEnv", "horizon", horizon, 2, 10_000)
         check_int("PosthumousEnv", "n_actions", n_actions, 2, 1024)
-        self.num_agents = n_agents
+        self.num_agents = num_agents
         self.n_pioneers = n_pioneers
         self.horizon = horizon
         self.num_choices = n_actions  # per agent (``n_actions(params)`` is the base's method)
@@ -109,7 +109,7 @@ class PosthumousEnv(MultiAgentEnv[PosthumousState, PosthumousParams]):
 
     @property
     def pioneers(self) -> np.ndarray:
-        """``(n_agents,) bool`` the agents that decide and die."""
+        """``(num_agents,) bool`` the agents that decide and die."""
         return np.arange(self.num_agents) < self.n_pioneers
 
     # -- parameters ------------------------------------------------------------------------
@@ -134,13 +134,13 @@ class PosthumousEnv(MultiAgentEnv[PosthumousState, PosthumousParams]):
 
     # -- known answers -----------------------------------------------------------------------
     def optimal_return(self, params: PosthumousParams) -> np.ndarray:
-        """``(n_agents,)`` optimal returns: the best decision's payoff for survivors, 0 for
+        """``(num_agents,)`` optimal returns: the best decision's payoff for survivors, 0 for
         pioneers (their rewards are always 0)."""
         best = float(np.max(np.asarray(params.decision_payoff)))
         return np.where(self.pioneers, 0.0, best).astype(np.float32)
 
     def uncredited_return(self, params: PosthumousParams) -> np.ndarray:
-        """``(n_agents,)`` expected returns when the pioneers decide uniformly at random (as
+        """``(num_agents,)`` expected returns when the pioneers decide uniformly at random (as
         learners that never credit them do): ``mean(decision_payoff)`` for survivors."""
         mean = float(np.mean(np.asarray(params.decision_payoff, np.float64)))
         return np.where(self.pioneers, 0.0, mean).astype(np.float32)
@@ -155,7 +155,7 @@ class PosthumousEnv(MultiAgentEnv[PosthumousState, PosthumousParams]):
         return Discrete(self.num_choices)
 
     def global_state(self, state: PosthumousState, params: PosthumousParams) -> Array:
-        """``(n_agents, horizon + 3 + n_agents)``: step one-hot, every agent's alive flag,
+        """``(num_agents, horizon + 3 + num_agents)``: step one-hot, every agent's alive flag,
         decided, pending reward — the same in every row."""
         row = jnp.concatenate(
             [
@@ -168,7 +168,7 @@ class PosthumousEnv(MultiAgentEnv[PosthumousState, PosthumousParams]):
         return jnp.broadcast_to(row, (self.num_agents, row.shape[0]))
 
     def team_state(self, global_state: Array, params: PosthumousParams) -> Array:
-        """``(horizon + 3 + n_agents,)``: one row (they are all the same)."""
+        """``(horizon + 3 + num_agents,)``: one row (they are all the same)."""
         return global_state[0]
 
     # -- dynamics --------------------------------------------------------------------------
@@ -232,7 +232,7 @@ class PosthumousEnv(MultiAgentEnv[PosthumousState, PosthumousParams]):
 
 
 def optimal_policy(env: PosthumousEnv, state: PosthumousState, params: PosthumousParams) -> Array:
-    """``(n_agents,) int32``: every agent plays the best decision (only the pioneers' first
+    """``(num_agents,) int32``: every agent plays the best decision (only the pioneers' first
     action counts; the registry's heuristic)."""
     del state
     best = jnp.argmax(jnp.asarray(params.decision_payoff)).astype(jnp.int32)
@@ -249,13 +249,13 @@ def make_posthumous(
     env_kwargs, param_kwargs = split_settings(
         "posthumous",
         overrides,
-        ("n_agents", "n_pioneers", "horizon", "n_actions"),
+        ("num_agents", "n_pioneers", "horizon", "n_actions"),
         PosthumousParams,
     )
     base = (
-        {"n_agents": 2, "n_pioneers": 1, "horizon": 3}
+        {"num_agents": 2, "n_pioneers": 1, "horizon": 3}
         if preset == "default"
-        else {"n_agents": 4, "n_pioneers": 2, "horizon": 4}
+        else {"num_agents": 4, "n_pioneers": 2, "horizon": 4}
     )
     env = PosthumousEnv(**{**base, **env_kwargs})
     return env, env.make_params(**param_kwargs)
