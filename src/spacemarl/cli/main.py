@@ -49,16 +49,17 @@ def _cmd_envs(args: argparse.Namespace) -> int:
 
 
 def parse_settings(items: list[str] | None) -> dict[str, Any]:
-    """``["name=value", …]`` → a dict; values are read as JSON (numbers, lists, true/false)."""
+    """``["name=value", …]`` → a dict; values are read as JSON (numbers, lists, true/false,
+    ``inf``), else kept as strings (:func:`spacemarl.bench.common.parse_setting`)."""
+    from spacemarl.bench.common import parse_setting
+
     settings: dict[str, Any] = {}
     for item in items or []:
-        name, sep, text = item.partition("=")
-        if not sep or not name.strip():
-            raise ValueError(f"--set {item!r}: expected NAME=VALUE, e.g. communication_radius=10")
         try:
-            settings[name.strip()] = json.loads(text)
-        except json.JSONDecodeError:
-            settings[name.strip()] = text
+            name, value = parse_setting(item)
+        except argparse.ArgumentTypeError as err:
+            raise ValueError(f"--set {item!r}: {err}, e.g. communication_radius=10") from err
+        settings[name] = value
     return settings
 
 

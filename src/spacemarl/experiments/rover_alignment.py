@@ -685,34 +685,51 @@ def identity_claim(samples: Samples, reward: str, resamples: TeamResamples, docu
     )
 
 
-def alignment_claim(
-    samples: Samples,
-    better: str,
-    worse: str,
-    resamples: TeamResamples,
+def _difference_claim(
+    statement: str,
     document: str,
-    *,
-    region: tuple[str, np.ndarray] | None = None,
+    statistic: str,
+    a: Callable[[np.ndarray], float],
+    b: Callable[[np.ndarray], float],
+    resamples: TeamResamples,
+    kind: Kind = "reproduction",
 ) -> Claim:
-    """``F(better) > F(worse)`` on the same states (optionally a named region of them)."""
-    where, mask = region if region is not None else ("", None)
-    a = pooled_alignment(samples.results[better], mask)
-    b = pooled_alignment(samples.results[worse], mask)
+    """``a > b`` for two statistics of the same states, bootstrapped over teams."""
     point, low, high, per_team = resamples.interval(difference(a, b))
-    suffix = f", {where}" if where else ""
     return Claim.from_interval(
-        f"F({SHORT_NAMES[better]}) > F({SHORT_NAMES[worse]}){suffix}",
+        statement,
         document,
-        statistic=f"pooled fraction of aligned own-perturbation pairs{suffix}, difference; "
-        + _bootstrap_text(resamples.n_teams),
+        statistic=f"{statistic}; " + _bootstrap_text(resamples.n_teams),
         estimate=point,
         ci_low=low,
         ci_high=high,
         rule=BEATS,
         n_seeds=resamples.n_teams,
         per_seed=per_team,
+        kind=kind,
         labels={"preset": PRESET},
         compared=(a(resamples.everything), b(resamples.everything)),
+    )
+
+
+def alignment_claim(
+    samples: Samples,
+    better: str,
+    worse: str,
+    resamples: TeamResamples,
+    document: str,
+    region: tuple[str, np.ndarray] | None = None,
+) -> Claim:
+    """``F(better) > F(worse)`` on the same states (optionally a named region of them)."""
+    where, mask = region if region is not None else ("", None)
+    suffix = f", {where}" if where else ""
+    return _difference_claim(
+        f"F({SHORT_NAMES[better]}) > F({SHORT_NAMES[worse]}){suffix}",
+        document,
+        f"pooled fraction of aligned own-perturbation pairs{suffix}, difference",
+        pooled_alignment(samples.results[better], mask),
+        pooled_alignment(samples.results[worse], mask),
+        resamples,
     )
 
 
@@ -726,23 +743,14 @@ def sensitivity_claim(
     kind: Kind = "reproduction",
 ) -> Claim:
     """``L(better) > L(worse)``: the difference of the median capped log10 L, same states."""
-    a = median_log_sensitivity(samples.results[better])
-    b = median_log_sensitivity(samples.results[worse])
-    point, low, high, per_team = resamples.interval(difference(a, b))
-    return Claim.from_interval(
+    return _difference_claim(
         f"L({SHORT_NAMES[better]}) > L({SHORT_NAMES[worse]})",
         document,
-        statistic=f"median log10 L (±∞ capped at ±{LOG_CAP:g}), difference; "
-        + _bootstrap_text(resamples.n_teams),
-        estimate=point,
-        ci_low=low,
-        ci_high=high,
-        rule=BEATS,
-        n_seeds=resamples.n_teams,
-        per_seed=per_team,
-        kind=kind,
-        labels={"preset": PRESET},
-        compared=(a(resamples.everything), b(resamples.everything)),
+        f"median log10 L (±∞ capped at ±{LOG_CAP:g}), difference",
+        median_log_sensitivity(samples.results[better]),
+        median_log_sensitivity(samples.results[worse]),
+        resamples,
+        kind,
     )
 
 
