@@ -13,6 +13,7 @@ from spacemarl.envs.rover import make_rover
 from spacemarl.envs.toy import (
     BANDIT_PRESETS,
     CORRIDOR_PRESETS,
+    hidden_offset,
     make_bandit,
     make_corridor,
     matrix_game,
@@ -64,6 +65,14 @@ register(
     "single",
     "continuous points to goals (Box actions), exact optimal return",
     heuristic=point_goal.optimal_policy,
+)
+register(
+    "hidden-offset-v0",
+    hidden_offset.make_hidden_offset,
+    hidden_offset.PRESETS,
+    "default",
+    "match own cues; a reward offset only the global state shows (centralised critic)",
+    heuristic=hidden_offset.optimal_policy,
 )
 register(
     "posthumous-v0",
