@@ -1,6 +1,9 @@
 """The tanh-squashed Gaussian against a float64 NumPy reference: log-densities (with the tanh
 correction, stable far in the tails), finite-difference density checks against the analytic
-CDF, samples' distribution, entropy estimate, mode, per-dimension Box bounds, errors."""
+CDF, samples' distribution, entropy estimate, mode, per-dimension Box bounds, errors. The
+Gumbel-softmax (MADDPG's relaxed discrete actions): its argmax is the masked categorical, its
+soft sample the tempered softmax of the noisy logits, straight-through one-hots with the soft
+gradient, forbidden actions at probability 0; the logit regulariser."""
 
 from __future__ import annotations
 
@@ -11,7 +14,13 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from spacemarl.algos.common.distributions import TanhGaussian, log_one_minus_tanh_sq
+from spacemarl.algos.common.distributions import (
+    TanhGaussian,
+    gumbel_noise,
+    gumbel_softmax,
+    log_one_minus_tanh_sq,
+    logit_penalty,
+)
 from spacemarl.core.spaces import Box
 
 RNG = np.random.default_rng(0)
@@ -160,3 +169,63 @@ def test_bad_bounds_are_refused() -> None:
         TanhGaussian.create(jnp.zeros(2), jnp.zeros(2), -np.inf, 1.0)
     with pytest.raises(ValueError, match=r"need low < high in every dimension"):
         TanhGaussian.create(jnp.zeros(2), jnp.zeros(2), np.array([0.0, 1.0]), 1.0)
+
+
+# -- Gumbel-softmax ------------------------------------------------------------------------------
+
+LOGITS = np.array([0.5, -1.0, 2.0, 0.0], np.float32)
+MASK = np.array([True, True, False, True])
+
+
+def test_gumbel_argmax_samples_the_masked_categorical() -> None:
+    n = 40_000
+    keys = jax.random.split(KEY, n)
+    soft = jax.vmap(lambda k: gumbel_softmax(k, jnp.asarray(LOGITS), jnp.asarray(MASK), 0.5))(keys)
+    counts = np.bincount(np.asarray(jnp.argmax(soft, -1)), minlength=4) / n
+    allowed = np.where(MASK, np.exp(LOGITS.astype(np.float64)), 0.0)
+    expected = allowed / allowed.sum()  # whatever the temperature
+    assert counts[2] == 0.0
+    # binomial standard error ≤ 0.0025 per entry at n = 40 000: 4 of them
+    np.testing.assert_allclose(counts, expected, atol=0.01)
+
+
+def test_gumbel_soft_sample_is_the_tempered_softmax_of_the_noisy_logits() -> None:
+    key = jax.random.PRNGKey(3)
+    temperature = 0.7
+    soft = np.asarray(gumbel_softmax(key, jnp.asarray(LOGITS), jnp.asarray(MASK), temperature))
+    g = np.asarray(gumbel_noise(key, LOGITS.shape), np.float64)
+    z = np.where(MASK, (LOGITS + g) / temperature, -np.inf)
+    reference = np.exp(z - z.max()) / np.exp(z - z.max()).sum()
+    np.testing.assert_allclose(soft, reference, rtol=1e-5, atol=1e-7)
+    assert soft[2] == 0.0 and abs(soft.sum() - 1.0) < 1e-6
+
+
+def test_straight_through_is_one_hot_forward_with_the_soft_gradient() -> None:
+    key = jax.random.PRNGKey(5)
+    weights = jnp.array([1.0, -2.0, 3.0, 0.5])
+    logits = jnp.asarray(LOGITS)
+    mask = jnp.asarray(MASK)
+    hard = gumbel_softmax(key, logits, mask, 1.0, hard=True)
+    soft = gumbel_softmax(key, logits, mask, 1.0)
+    assert set(np.asarray(hard).tolist()) <= {0.0, 1.0} and float(hard.sum()) == 1.0
+    assert int(jnp.argmax(hard)) == int(jnp.argmax(soft))
+    g_hard = jax.grad(lambda x: jnp.sum(weights * gumbel_softmax(key, x, mask, 1.0, True)))(logits)
+    g_soft = jax.grad(lambda x: jnp.sum(weights * gumbel_softmax(key, x, mask, 1.0)))(logits)
+    np.testing.assert_allclose(np.asarray(g_hard), np.asarray(g_soft), rtol=1e-5, atol=1e-7)
+    assert float(g_soft[2]) == 0.0  # nothing flows to a forbidden action
+    assert np.all(np.isfinite(np.asarray(g_soft)))
+
+
+def test_gumbel_row_with_nothing_allowed_is_uniform_over_all_and_noise_is_finite() -> None:
+    soft = gumbel_softmax(KEY, jnp.zeros((3, 4)), jnp.zeros((3, 4), bool))
+    assert np.all(np.asarray(soft) > 0.0)
+    np.testing.assert_allclose(np.asarray(soft.sum(-1)), 1.0, rtol=1e-6)
+    g = np.asarray(gumbel_noise(KEY, (100_000,)))
+    assert np.all(np.isfinite(g))
+    # the standard Gumbel has mean γ ≈ 0.5772 and variance π²/6; standard error 0.004
+    assert abs(g.mean() - 0.5772) < 0.02 and abs(g.var() - math.pi**2 / 6) < 0.05
+
+
+def test_logit_penalty_is_the_mean_square() -> None:
+    x = jnp.array([[1.0, -2.0], [3.0, 0.0]])
+    assert float(logit_penalty(x)) == (1 + 4 + 9 + 0) / 4

@@ -251,3 +251,58 @@ class TanhGaussian:
     def mode(self) -> Array:
         """``(…, d)`` the deterministic action ``squash(mean)`` (the greedy policy)."""
         return self.squash(self.mean)
+
+
+# -- relaxed discrete actions (MADDPG / MATD3) -------------------------------------------------
+
+
+def gumbel_noise(key: Array, shape: tuple[int, ...]) -> Array:
+    """``shape`` float32 draws of the standard Gumbel distribution, ``−log(−log U)``.
+
+    ``U`` is kept inside ``[tiny, 1)`` so neither log meets 0 (a ``U`` of exactly 0 would give
+    ``+inf`` noise and a NaN softmax).
+    """
+    u = jax.random.uniform(key, shape, jnp.float32, minval=jnp.finfo(jnp.float32).tiny)
+    return -jnp.log(-jnp.log(u))
+
+
+def gumbel_softmax(
+    key: Array,
+    logits: Array,
+    mask: Array | None = None,
+    temperature: float | Array = 1.0,
+    hard: bool = False,
+) -> Array:
+    """A relaxed one-hot sample of the masked categorical ``logits (…, n)`` (Jang et al. 2017;
+    Maddison et al. 2017): ``softmax((masked_logits + g) / temperature)``, ``g`` Gumbel.
+
+    Its ``argmax`` is an exact sample of :class:`MaskedCategorical` (whatever the temperature),
+    forbidden actions get probability exactly 0, and the soft sample is differentiable in the
+    logits (MADDPG's actor gradient; the reference executes and trains on this soft sample).
+    With ``hard`` the forward value is the one-hot of the argmax and the gradient is the soft
+    sample's (straight-through: ``one_hot + (soft − stop_gradient(soft))``, the bracket exactly 0
+    in the forward pass, so the one-hot is exact).
+
+    Args:
+        key: PRNG key.
+        logits: ``(…, n) float32``.
+        mask: ``(…, n) bool`` allowed actions (None: all); a row with none allowed is treated
+            as all allowed (a dead agent), as in :class:`MaskedCategorical`.
+        temperature: ``> 0``; lower is closer to one-hot.
+        hard: straight-through one-hot forward value.
+
+    Returns:
+        ``(…, n) float32`` rows on the probability simplex (exact one-hots with ``hard``).
+    """
+    masked = MaskedCategorical.create(logits, mask).masked_logits
+    soft = jax.nn.softmax((masked + gumbel_noise(key, logits.shape)) / temperature, axis=-1)
+    if not hard:
+        return soft
+    one_hot = jax.nn.one_hot(jnp.argmax(soft, axis=-1), logits.shape[-1], dtype=soft.dtype)
+    return one_hot + (soft - jax.lax.stop_gradient(soft))
+
+
+def logit_penalty(logits: Array) -> Array:
+    """``()`` ``mean(logits²)``: MADDPG's regulariser on the actor's raw outputs (weighted 1e-3
+    in the reference), which keeps the Gumbel-softmax away from saturated one-hots."""
+    return jnp.mean(jnp.square(logits))
