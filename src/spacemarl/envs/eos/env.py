@@ -145,6 +145,12 @@ class EOSState:
         alive: ``(N,) bool``; fail_step: ``(N,) int32`` step at which a satellite fails.
         captured, downlinked, transferred: ``(N,) int32`` episode totals (images captured,
             memory units downlinked, memory units sent to a neighbour).
+        held_by_origin: ``(N, N) int32`` memory in use by origin: row ``i``, column ``j`` are
+            the units in satellite ``i``'s memory that satellite ``j`` captured (each row sums
+            to ``stored``); a transfer sends the sender's received units before its own.
+        relayed_downlinked: ``(N,) int32`` episode total of units each satellite downlinked
+            that another satellite captured (useful transfers, credited to the downlinker).
+        stored_sum: ``(N,) int32`` memory in use after each step, summed over the episode.
         time: ``() int32`` steps taken.
     """
 
@@ -160,6 +166,9 @@ class EOSState:
     captured: Array
     downlinked: Array
     transferred: Array
+    held_by_origin: Array
+    relayed_downlinked: Array
+    stored_sum: Array
     time: Array
 
 
@@ -172,6 +181,14 @@ class EOSMetrics:
         downlinked: ``(N,) int32`` memory units each satellite downlinked (= images at cost 1).
         transferred: ``(N,) int32`` memory units each satellite sent to a neighbour.
         captured_total, downlinked_total, transferred_total: ``() int32`` team sums.
+        relayed_downlinked: ``(N,) int32`` units each satellite downlinked that another
+            satellite had captured: transfers that paid off. A unit passed back to the
+            satellite that captured it and downlinked there is not counted, however often it
+            was passed (``transferred`` counts every pass).
+        relayed_downlinked_total: ``() int32`` team sum (the useful transfers).
+        stored_sum: ``(N,) int32`` memory units in use after each step, summed over the
+            episode's steps: ``stored_sum / (length · memory_capacity)`` is the mean share of
+            its memory a satellite keeps filled.
         starved: ``() bool`` the episode ended in starvation (every live satellite full).
         length: ``() int32`` steps of the episode so far.
         coverage: ``() float32`` fraction of orbit positions holding a target.
@@ -183,6 +200,9 @@ class EOSMetrics:
     captured_total: Array
     downlinked_total: Array
     transferred_total: Array
+    relayed_downlinked: Array
+    relayed_downlinked_total: Array
+    stored_sum: Array
     starved: Array
     length: Array
     coverage: Array
@@ -457,7 +477,14 @@ class EOSEnv(MultiAgentEnv[EOSState, EOSParams]):
         )
         zeros = jnp.zeros((self.num_agents,), jnp.int32)
         state = EOSState(
-            **start, captured=zeros, downlinked=zeros, transferred=zeros, time=jnp.int32(0)
+            **start,
+            captured=zeros,
+            downlinked=zeros,
+            transferred=zeros,
+            held_by_origin=jnp.zeros((self.num_agents, self.num_agents), jnp.int32),
+            relayed_downlinked=zeros,
+            stored_sum=zeros,
+            time=jnp.int32(0),
         )
         obs = self._observe(k_obs, state, params)
         ts = TimeStep(
@@ -512,6 +539,9 @@ class EOSEnv(MultiAgentEnv[EOSState, EOSParams]):
         got_right = jnp.minimum(from_right, room - got_left)
         sent = jnp.concatenate([got_left[1:], zero]) + jnp.concatenate([zero, got_right[:-1]])
         new_stored = stored + capture_cost - downlinked - sent + got_left + got_right
+        held, relayed = self._track_origins(
+            state.held_by_origin, capture_cost, downlinked, sent, act == TRANSFER_RIGHT
+        )
 
         reward = self._reward(state, capture, cost, free - capture_cost, downlinked, params)
         if self.shared_reward:
@@ -538,6 +568,9 @@ class EOSEnv(MultiAgentEnv[EOSState, EOSParams]):
             captured=captured,
             downlinked=state.downlinked + downlinked.astype(jnp.int32),
             transferred=state.transferred + sent.astype(jnp.int32),
+            held_by_origin=held,
+            relayed_downlinked=state.relayed_downlinked + relayed,
+            stored_sum=state.stored_sum + new_stored.astype(jnp.int32),
             time=t,
         )
         starved = jnp.all(~alive | (capacity - new_stored < params.image_cost))
@@ -555,6 +588,46 @@ class EOSEnv(MultiAgentEnv[EOSState, EOSParams]):
             info=self._metrics(new_state, starved),
         )
         return new_state, ts
+
+    def _track_origins(
+        self,
+        held: Array,
+        capture_cost: Array,
+        downlinked: Array,
+        sent: Array,
+        sends_right: Array,
+    ) -> tuple[Array, Array]:
+        """Memory by origin after one step, and the relayed units downlinked on it.
+
+        Args:
+            held: ``(N, N) int32`` the snapshot's ``held_by_origin``.
+            capture_cost: ``(N,) int32`` units each satellite captured on the step.
+            downlinked: ``(N,) int32`` units each satellite downlinked (its whole snapshot).
+            sent: ``(N,) int32`` units each satellite sent to a neighbour.
+            sends_right: ``(N,) bool`` the sender's neighbour is to the right (else left).
+
+        Returns:
+            ``held (N, N) int32`` after the step and ``relayed (N,) int32``: units downlinked
+            that another satellite captured. Units are interchangeable within one origin; a
+            sender sends what it received (lowest origin index first) before its own captures,
+            so an image handed back to its capturer returns as that capturer's own.
+        """
+        n = self.num_agents
+        own = jnp.eye(n, dtype=bool)
+        downlinking = downlinked > 0
+        relayed = jnp.where(downlinking, jnp.sum(jnp.where(own, 0, held), axis=1), 0)
+        # send order per row: foreign origins by index, then the satellite's own (key n)
+        order = jnp.where(own, n, jnp.arange(n)[None, :])
+        earlier = order[:, None, :] < order[:, :, None]  # [i, j, k]: k is sent before j
+        before = jnp.sum(jnp.where(earlier, held[:, None, :], 0), axis=2)
+        out = jnp.clip(sent[:, None] - before, 0, held)  # (N, N) units leaving by origin
+        zero = jnp.zeros((1, n), jnp.int32)
+        right_out = jnp.where(sends_right[:, None], out, 0)
+        left_out = jnp.where(sends_right[:, None], 0, out)
+        received = jnp.concatenate([zero, right_out[:-1]]) + jnp.concatenate([left_out[1:], zero])
+        held = jnp.where(downlinking[:, None], 0, held) - out + received
+        held = held + jnp.where(own, capture_cost[:, None], 0)
+        return held.astype(jnp.int32), relayed.astype(jnp.int32)
 
     def _refill(
         self,
@@ -666,6 +739,9 @@ class EOSEnv(MultiAgentEnv[EOSState, EOSParams]):
             captured_total=jnp.sum(state.captured).astype(jnp.int32),
             downlinked_total=jnp.sum(state.downlinked).astype(jnp.int32),
             transferred_total=jnp.sum(state.transferred).astype(jnp.int32),
+            relayed_downlinked=state.relayed_downlinked,
+            relayed_downlinked_total=jnp.sum(state.relayed_downlinked).astype(jnp.int32),
+            stored_sum=state.stored_sum,
             starved=jnp.asarray(starved, bool),
             length=state.time,
             coverage=jnp.mean(state.targets.astype(jnp.float32)),
