@@ -35,6 +35,7 @@ from spacemarl.core import (
     validate_fields,
 )
 from spacemarl.core import registry as registry_module
+from spacemarl.core.params import describe_range
 from spacemarl.envs.rover import RoverEnv, RoverParams, make_rover
 
 # -- spaces ---------------------------------------------------------------------------------
@@ -120,24 +121,24 @@ def _fields() -> dict[str, Any]:
 
 BAD_PARAMS: dict[str, tuple[Any, str, str]] = {
     # field: (bad value, how the value is shown, allowed range)
-    "world_width": (0.0, "0.0", "(0, inf]"),
-    "world_height": (-1.0, "-1.0", "(0, inf]"),
-    "delta_min": (0.0, "0.0", "(0, inf]"),
+    "world_width": (0.0, "0.0", "(0, inf)"),
+    "world_height": (-1.0, "-1.0", "(0, inf)"),
+    "delta_min": (0.0, "0.0", "(0, inf)"),
     "observation_radius": (-0.5, "-0.5", "[0, inf]"),
     "communication_radius": (-1.0, "-1.0", "[0, inf]"),
     "poi_sensing_radius": (-2.0, "-2.0", "[0, inf]"),
-    "step_scale": (0.0, "0.0", "(0, inf]"),
-    "start_radius": (-1.0, "-1.0", "[0, inf]"),
-    "start_x": (-1.0, "-1.0", "[0, inf]"),
-    "start_y": (-3.0, "-3.0", "[0, inf]"),
-    "poi_positions": ("negative", "[-1.0]", "[0, inf]"),
-    "poi_values": ("negative", "[-2.0]", "[0, inf]"),
-    "poi_value_low": (-1.0, "-1.0", "[0, inf]"),
-    "poi_value_high": (-1.0, "-1.0", "[0, inf]"),
+    "step_scale": (0.0, "0.0", "(0, inf)"),
+    "start_radius": (-1.0, "-1.0", "[0, inf)"),
+    "start_x": (-1.0, "-1.0", "[0, inf)"),
+    "start_y": (-3.0, "-3.0", "[0, inf)"),
+    "poi_positions": ("negative", "[-1.0]", "[0, inf)"),
+    "poi_values": ("negative", "[-2.0]", "[0, inf)"),
+    "poi_value_low": (-1.0, "-1.0", "[0, inf)"),
+    "poi_value_high": (-1.0, "-1.0", "[0, inf)"),
     "dead_at_start_prob": (1.5, "1.5", "[0, 1]"),
     "failure_prob": (-0.1, "-0.1", "[0, 1]"),
     "sensor_dropout": (2.0, "2.0", "[0, 1]"),
-    "observation_noise": (-0.25, "-0.25", "[0, inf]"),
+    "observation_noise": (-0.25, "-0.25", "[0, inf)"),
 }
 
 
@@ -254,7 +255,7 @@ def test_param_validation_generic():
     validate_fields(Knobs(free=-1e9, rate=0.0))
     with pytest.raises(ValueError, match=r"Knobs.rate = 1.0 is out of range; allowed \[0, 1\)"):
         validate_fields(Knobs(rate=1.0))
-    with pytest.raises(ValueError, match=r"Knobs.gain = 0.0 is out of range; allowed \(0, inf\]"):
+    with pytest.raises(ValueError, match=r"Knobs.gain = 0.0 is out of range; allowed \(0, inf\)"):
         validate_fields(Knobs(gain=0.0))
     with pytest.raises(ValueError, match=r"Knobs.mode = 'c' is not allowed; expected one of"):
         validate_fields(Knobs(mode="c"))
@@ -262,6 +263,56 @@ def test_param_validation_generic():
         validate_fields(Knobs(weights=np.array([1.0, -1.0, -3.0])))
     # a traced value is skipped (it was checked while concrete)
     jax.jit(lambda r: validate_fields(Knobs(rate=r)) or r)(2.0)
+
+
+@struct.dataclass
+class Limits:
+    radius: float = param(math.inf, "off by default: infinity is meaningful", low=0.0)
+    clip: float = param(0.5, "a clip; inf turns it off", low=0.0, high=math.inf)
+    width: float = param(10.0, "finite: no bound given", low=0.0, low_open=True)
+    count: int = param(3, "a count", low=1)
+    big: int = param(3, "a count with a declared 64-bit bound", low=1, high=10**12)
+
+
+def test_ranges_are_finite_unless_infinity_is_declared_meaningful():
+    # issue 16 case 3: an infinite default or an explicit inf bound allows inf, nothing else does
+    validate_fields(Limits(radius=math.inf, clip=math.inf, big=10**11))
+    assert describe_range(dict(_field(Limits, "radius").metadata)) == "[0, inf]"
+    assert describe_range(dict(_field(Limits, "clip").metadata)) == "[0, inf]"
+    assert describe_range(dict(_field(Limits, "width").metadata)) == "(0, inf)"
+    with pytest.raises(ValueError, match=r"Limits.width = inf is not finite; allowed \(0, inf\)"):
+        validate_fields(Limits(width=math.inf))
+    with pytest.raises(ValueError, match=r"Limits.width = -inf is not finite"):
+        validate_fields(Limits(width=-math.inf))
+    with pytest.raises(ValueError, match=r"Limits.radius = nan is NaN"):
+        validate_fields(Limits(radius=math.nan))
+    # finite in float64 but infinite once JAX holds it as float32
+    with pytest.raises(ValueError, match=r"Limits.width = 1e\+39 is beyond float32's range"):
+        validate_fields(Limits(width=1e39))
+    # a 32-bit integer unless the field declares a larger bound
+    with pytest.raises(ValueError, match=r"Limits.count = 9223372036854775808 does not fit"):
+        validate_fields(Limits(count=2**63))
+    with pytest.raises(ValueError, match=r"Limits.big = 10000000000000 is out of range"):
+        validate_fields(Limits(big=10**13))
+
+
+def test_scalar_fields_refuse_strings_and_arrays_before_jax():
+    # issue 16 case 9: a string or an array for a scalar parameter fails in validation
+    with pytest.raises(ValueError, match=r"Limits.width = '3.0' is not a number; expected a"):
+        validate_fields(Limits(width="3.0"))
+    with pytest.raises(ValueError, match=r"Limits.width = \[1.0, 2.0\] must be a single float"):
+        validate_fields(Limits(width=[1.0, 2.0]))
+    with pytest.raises(ValueError, match=r"must be a single float, not a ndarray of shape \(2,\)"):
+        validate_fields(Limits(width=np.ones(2)))
+    validate_fields(Limits(width=np.float32(2.0)))  # a NumPy scalar is one value
+    with pytest.raises(ValueError, match=r"RoverParams.step_scale = '2' is not a number"):
+        make("rover-v0", step_scale="2")
+    with pytest.raises(ValueError, match=r"RoverParams.world_width = \[40.0, 40.0\] must be a"):
+        make("rover-v0", world_width=[40.0, 40.0])
+
+
+def _field(cls: type, name: str) -> Any:
+    return next(f for f in dataclasses.fields(cls) if f.name == name)
 
 
 # -- registry -------------------------------------------------------------------------------

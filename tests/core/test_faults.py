@@ -154,7 +154,7 @@ def test_bad_fault_fields_are_refused_by_both_environments(make, owner):
         ("dead_at_start_prob", 1.5, r"\[0, 1\]"),
         ("failure_prob", -0.1, r"\[0, 1\]"),
         ("sensor_dropout", 2.0, r"\[0, 1\]"),
-        ("observation_noise", -0.25, r"\[0, inf\]"),
+        ("observation_noise", -0.25, r"\[0, inf\)"),
     ]:
         with pytest.raises(ValueError, match=rf"{owner}\.{name} = {value} .*allowed {allowed}"):
             make(**{name: value})

@@ -15,6 +15,7 @@ and a value head; lr 3e-4, γ 0.99. One network per agent (independent learners)
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -60,7 +61,7 @@ class A2CConfig:
     entropy_coef: float = param(0.01, "weight of the entropy bonus", low=0.0)
     value_coef: float = param(0.5, "weight of the value loss", low=0.0)
     max_grad_norm: float = param(
-        0.5, "global gradient-norm clip (inf: none)", low=0.0, low_open=True
+        0.5, "global gradient-norm clip (inf: none)", low=0.0, low_open=True, high=math.inf
     )
     optimizer: str = param("adam", "optimiser", choices=("adam", "rmsprop"))
     normalize_advantages: bool = param(False, "standardise advantages over the rollout")

@@ -271,6 +271,7 @@ def _check_unbatched(name: str, setting: _Setting) -> tuple[Any, list[str]]:
             c,
             progress=False,
             on_chunk=lambda d, s, m: kept.append((s, m)),
+            check_state=False,  # the metrics themselves must reveal the poisoned state
         )
     except FloatingPointError:
         pass

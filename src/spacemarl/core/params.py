@@ -4,6 +4,13 @@ A parameter field carries its documentation and its allowed range in the datacla
 metadata, so validation, ``--help`` text and the docs all read the same declaration.
 Validation runs on concrete values only (before any ``jit`` or stacking): a traced value is
 skipped, because its range was checked when it was still concrete.
+
+Ranges are finite unless infinity is meaningful: a numeric field accepts ``inf`` (``-inf``) only
+where its declaration says so — an explicit ``high=math.inf`` (``low=-math.inf``), or an
+infinite default (a radius that is off by default) — and a value that float32 cannot hold
+(beyond ±3.4e38) is refused as well, since it would become infinite inside JAX. A field with no
+upper bound is shown as ``[low, inf)``: any finite value. An integer value of a field without
+an explicit upper bound must fit in 32 bits (JAX's default integers).
 """
 
 from __future__ import annotations
@@ -33,12 +40,20 @@ def param(
     Args:
         default: default value (arrays are wrapped in a default factory).
         doc: one-line description, shown by ``--help`` and in the docs.
-        low, high: inclusive bounds (open when ``low_open`` / ``high_open``); ``inf`` allowed.
+        low, high: inclusive bounds (open when ``low_open`` / ``high_open``); ``None``: no
+            bound but finite. ``high=math.inf`` (``low=-math.inf``) declares that infinity is
+            meaningful (e.g. "no limit"); an infinite default declares the same.
         choices: the allowed values for a categorical field.
         static: mark the field static for ``flax.struct`` (not a pytree leaf).
     """
+    # an infinite default declares infinity meaningful on that side (a radius "off" by default)
+    inf_default = 0
+    if _numeric_default(default):
+        values = np.asarray(default, dtype=np.float64)
+        inf_default = 1 if np.any(values == math.inf) else -1 if np.any(values == -math.inf) else 0
     metadata = {
         "doc": doc,
+        "inf_default": inf_default,
         "low": low,
         "high": high,
         "low_open": low_open,
@@ -52,16 +67,43 @@ def param(
     return dataclasses.field(default=default, metadata=metadata)
 
 
+FLOAT32_MAX = float(np.finfo(np.float32).max)
+INT32_MAX = 2**31 - 1
+
+
+def infinity_allowed(metadata: dict[str, Any]) -> tuple[bool, bool]:
+    """Whether ``-inf`` / ``+inf`` are allowed values: an infinite bound declared on that side
+    (inclusive), or an infinite default there (stored as ``inf_default`` by :func:`param`)."""
+    low, high = metadata.get("low"), metadata.get("high")
+    default = metadata.get("inf_default", 0)
+    neg = (low is not None and low == -math.inf and not metadata.get("low_open")) or default < 0
+    pos = (high is not None and high == math.inf and not metadata.get("high_open")) or default > 0
+    return bool(neg), bool(pos)
+
+
 def describe_range(metadata: dict[str, Any]) -> str:
-    """Human-readable allowed range of a field, e.g. ``[0, 1)`` or ``one of ('a', 'b')``."""
+    """Human-readable allowed range of a field, e.g. ``[0, 1)``, ``[0, inf]`` (infinity
+    allowed), ``[0, inf)`` (any finite value ≥ 0) or ``one of ('a', 'b')``."""
     if metadata.get("choices") is not None:
         return f"one of {metadata['choices']}"
     low, high = metadata.get("low"), metadata.get("high")
-    left = "(" if metadata.get("low_open") else "["
-    right = ")" if metadata.get("high_open") else "]"
+    neg, pos = infinity_allowed(metadata)
+    left = "(" if metadata.get("low_open") or (low is None and not neg) else "["
+    right = ")" if metadata.get("high_open") or (high is None and not pos) else "]"
     lo = "-inf" if low is None else f"{low:g}"
     hi = "inf" if high is None else f"{high:g}"
     return f"{left}{lo}, {hi}{right}"
+
+
+def _numeric_default(default: Any) -> bool:
+    """Whether ``default`` is a number or an array of numbers (not a string or None)."""
+    if default is None or isinstance(default, str | bool):
+        return False
+    try:
+        np.asarray(default, dtype=np.float64)
+    except (TypeError, ValueError):
+        return False
+    return True
 
 
 def _is_traced(value: Any) -> bool:
@@ -87,12 +129,31 @@ def check_value(owner: str, name: str, value: Any, metadata: dict[str, Any]) -> 
         return
     if isinstance(value, bool):
         return
+    if isinstance(value, str | bytes) or (
+        isinstance(value, np.ndarray) and not np.issubdtype(value.dtype, np.number)
+    ):
+        raise ValueError(
+            f"{owner}.{name} = {value!r} is not a number; allowed {describe_range(metadata)}"
+        )
     try:
         arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError) as err:
+    except (TypeError, ValueError, OverflowError) as err:
         raise ValueError(f"{owner}.{name} = {value!r} is not a number") from err
     if np.any(np.isnan(arr)):
         raise ValueError(f"{owner}.{name} = {value!r} is NaN; allowed {describe_range(metadata)}")
+    neg, pos = infinity_allowed(metadata)
+    infinite = ((arr == -math.inf) & (not neg)) | ((arr == math.inf) & (not pos))
+    if np.any(infinite):
+        raise ValueError(
+            f"{owner}.{name} = {value!r} is not finite; allowed {describe_range(metadata)} "
+            "(infinity only where the field declares it meaningful)"
+        )
+    huge = np.isfinite(arr) & (np.abs(arr) > FLOAT32_MAX)
+    if np.any(huge):
+        raise ValueError(
+            f"{owner}.{name} = {value!r} is beyond float32's range (±{FLOAT32_MAX:.3g}); "
+            f"allowed {describe_range(metadata)}"
+        )
     bad = np.zeros(arr.shape, dtype=bool)
     if low is not None:
         bad |= (arr <= low) if metadata.get("low_open") else (arr < low)
@@ -105,12 +166,55 @@ def check_value(owner: str, name: str, value: Any, metadata: dict[str, Any]) -> 
         )
 
 
+SCALAR_ANNOTATIONS = ("float", "int", "bool")
+
+
+def _annotation(field: dataclasses.Field[Any]) -> str:
+    """The field's annotation as text (``from __future__ import annotations`` keeps strings)."""
+    kind = field.type if isinstance(field.type, str) else getattr(field.type, "__name__", "")
+    return str(kind).replace(" ", "")
+
+
+def check_int32(owner: str, name: str, value: Any, metadata: dict[str, Any]) -> None:
+    """Refuse an integer beyond 32 bits for a field without an explicit upper bound (JAX's
+    integers are 32-bit; a larger seed or count would overflow there, not here)."""
+    if metadata.get("high") is None and not _is_traced(value):
+        arr = np.asarray(value)
+        integer = np.issubdtype(arr.dtype, np.integer) or arr.dtype == object
+        if integer and any(abs(int(v)) > INT32_MAX for v in np.ravel(arr)):
+            raise ValueError(
+                f"{owner}.{name} = {value!r} does not fit in a 32-bit integer (|value| ≤ "
+                f"{INT32_MAX}); allowed {describe_range(metadata)}"
+            )
+
+
 def validate_fields(obj: Any) -> None:
-    """Check every field of the dataclass ``obj`` declared with :func:`param`."""
+    """Check every field of the dataclass ``obj`` declared with :func:`param`.
+
+    A field annotated ``float``, ``int`` or ``bool`` must hold one value (not a list, an array
+    with axes or a string), so a wrong type is refused here, naming the field, rather than
+    failing later inside JAX.
+    """
     owner = type(obj).__name__
     for field in dataclasses.fields(obj):
-        if "doc" in field.metadata:
-            check_value(owner, field.name, getattr(obj, field.name), dict(field.metadata))
+        if "doc" not in field.metadata:
+            continue
+        value = getattr(obj, field.name)
+        if _annotation(field) in SCALAR_ANNOTATIONS and not _is_traced(value):
+            if isinstance(value, str | bytes):
+                raise ValueError(
+                    f"{owner}.{field.name} = {value!r} is not a number; expected a single "
+                    f"{_annotation(field)}"
+                )
+            if isinstance(value, list | tuple | dict) or np.ndim(value) != 0:
+                raise ValueError(
+                    f"{owner}.{field.name} = {value!r} must be a single "
+                    f"{_annotation(field)}, not a {type(value).__name__}"
+                    + (f" of shape {np.shape(value)}" if np.ndim(value) else "")
+                )
+        check_value(owner, field.name, value, dict(field.metadata))
+        if _annotation(field) == "int" and isinstance(value, int | np.integer):
+            check_int32(owner, field.name, value, dict(field.metadata))
 
 
 def check_int(owner: str, name: str, value: Any, low: int, high: float = math.inf) -> None:

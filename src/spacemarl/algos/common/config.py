@@ -4,6 +4,9 @@ A learner's config is a frozen dataclass whose fields are declared with
 :func:`spacemarl.core.params.param`. :func:`validate_config` reads each field's annotation
 (``int``, ``float``, ``bool``, ``str``, ``tuple[int, ...]``, ``tuple[str, ...]``) and its metadata
 (range or choices) and raises ``ValueError`` naming the field, the value and what is allowed.
+Ranges are finite unless the declaration makes infinity meaningful (``high=math.inf`` or an
+infinite default: ``max_grad_norm = inf`` is "no clip"), and integers without an explicit upper
+bound must fit in 32 bits (:mod:`spacemarl.core.params`).
 """
 
 from __future__ import annotations
@@ -14,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from spacemarl.core.params import check_value, describe_range
+from spacemarl.core.params import check_int32, check_value, describe_range
 
 
 def _is_int(value: Any) -> bool:
@@ -37,6 +40,8 @@ def _check_scalar(owner: str, name: str, kind: str, value: Any, meta: dict[str, 
     if kind == "str" and not isinstance(value, str):
         raise ValueError(f"{owner}.{name} = {value!r} must be a string")
     check_value(owner, name, value, meta)
+    if kind == "int":
+        check_int32(owner, name, value, meta)
 
 
 def validate_config(config: Any) -> None:
