@@ -226,13 +226,15 @@ def test_render_rover(preset: str, rover_envs: dict[str, tuple[Any, Any]]) -> No
     env, params = rover_envs[preset]
     modes = SpacemarlParallelEnv.metadata["render_modes"]
 
-    def env_fn(render_mode: str | None = None) -> Any:
-        # render_test is written for AEC envs: convert. It first builds a "human" env only to
-        # read metadata["render_modes"]; the adapter renders rgb_array only.
-        mode = render_mode if render_mode in modes else None
-        return parallel_to_aec(SpacemarlParallelEnv(env, params, render_mode=mode))
+    assert modes == ["human", "rgb_array"]
 
-    render_test(env_fn)
+    def env_fn(render_mode: str | None = None) -> Any:
+        # render_test is written for AEC envs: convert
+        return parallel_to_aec(SpacemarlParallelEnv(env, params, render_mode=render_mode))
+
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*render_mode='human'")
+        render_test(env_fn)
 
 
 def test_parallel_api_and_seed_toy() -> None:
@@ -253,8 +255,8 @@ def test_outputs_types_and_spaces(rover: SpacemarlParallelEnv) -> None:
     for agent in rover.agents:
         assert obs[agent].dtype == np.float32
         assert rover.observation_space(agent).contains(obs[agent])
-        assert infos[agent]["action_mask"].dtype == np.bool_
-        assert set(infos[agent]) == {"action_mask", "objective", "pois_observed", "credit"}
+        # continuous actions: no mask in info (PettingZoo's tests sample with info masks)
+        assert set(infos[agent]) == {"objective", "pois_observed", "credit"}
         assert isinstance(infos[agent]["objective"], float)
         assert isinstance(infos[agent]["pois_observed"], int)
     assert rover.action_space("rover_0") is rover.action_space("rover_0")
@@ -282,11 +284,18 @@ def test_render_modes(rover_envs: dict[str, tuple[Any, Any]]) -> None:
     quiet.reset(seed=0)
     with pytest.warns(UserWarning, match="render_mode"):
         assert quiet.render() is None
-    with pytest.raises(ValueError, match="render_mode 'human' is not supported"):
-        SpacemarlParallelEnv(env, params, render_mode="human")
+    with pytest.warns(UserWarning, match="opens no windows"):
+        human = SpacemarlParallelEnv(env, params, render_mode="human")
+    human.reset(seed=0)
+    assert human.render() is None
+    with pytest.raises(ValueError, match="render_mode 'window' is not supported"):
+        SpacemarlParallelEnv(env, params, render_mode="window")
     toy = ToyEnv()
     with pytest.raises(ValueError, match="does not render"):
         SpacemarlParallelEnv(toy, toy.default_params(), render_mode="rgb_array")
+    with pytest.warns(UserWarning, match="opens no windows"):
+        toy_human = SpacemarlParallelEnv(toy, toy.default_params(), render_mode="human")
+    assert toy_human.metadata["render_modes"] == ["human"]
 
 
 def test_step_before_reset_and_bad_seed(toy_env: ToyEnv) -> None:
@@ -378,7 +387,8 @@ def test_bad_discrete_actions(
 ) -> None:
     adapter = SpacemarlParallelEnv(toy_env, toy_env.default_params())
     _, infos = adapter.reset(seed=0)
-    assert infos["toy_0"]["action_mask"].tolist() == [True, True, False]
+    assert infos["toy_0"]["action_mask"].tolist() == [1, 1, 0]
+    assert infos["toy_0"]["action_mask"].dtype == np.int8
     actions: dict[str, Any] = {a: 1 for a in adapter.agents}
     actions.update(change)
     with pytest.raises(ValueError, match=re.escape(agent)) as err:
@@ -551,6 +561,10 @@ def test_masked_discrete_samples_only_the_current_allowed_actions() -> None:
     assert {int(space.sample()) for _ in range(200)} == {1, 3}
     explicit = np.array([1, 0, 0, 0, 0], dtype=np.int8)
     assert {int(space.sample(mask=explicit)) for _ in range(20)} == {0}
+    as_bool = np.array([False, False, True, False, True])  # spacemarl's masks are bool
+    assert {int(space.sample(mask=as_bool)) for _ in range(100)} == {2, 4}
+    with pytest.raises(AssertionError):  # other dtypes still meet Gymnasium's own check
+        space.sample(mask=np.array([1.0, 0, 0, 0, 0]))
     assert space.contains(np.int32(0)) and space.n == 5  # the mask is state, not space
     current[0] = np.zeros(5, dtype=bool)  # nothing allowed: fall back to the whole space
     assert 0 <= int(space.sample()) < 5

@@ -86,9 +86,15 @@ class MaskedDiscrete(gymnasium.spaces.Discrete):
         self._current_mask = current_mask
 
     def sample(self, mask: Any = None, probability: Any = None) -> Any:
-        """A uniformly random allowed action (see the class docstring)."""
+        """A uniformly random allowed action (see the class docstring).
+
+        ``mask`` may be ``np.int8`` (Gymnasium's type) or ``bool`` (``(n,)``, as spacemarl's
+        masks are); a bool mask is converted, anything else goes to Gymnasium's checks.
+        """
         if mask is None and probability is None:
             allowed = self._current_mask()
             if allowed is not None and bool(np.any(allowed)):
                 mask = np.asarray(allowed, dtype=np.int8)
+        elif isinstance(mask, np.ndarray) and mask.dtype == np.bool_:
+            mask = mask.astype(np.int8)
         return super().sample(mask=mask, probability=probability)
