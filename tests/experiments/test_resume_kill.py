@@ -13,10 +13,9 @@ from pathlib import Path
 import jax
 import numpy as np
 import pytest
-from flax import serialization
 
 from spacemarl.pipeline import CHECKPOINT, evaluate_policies, load_policies, read_spec, train
-from spacemarl.storage import read_json
+from spacemarl.storage import read_checked_pytree, read_json
 
 UPDATES = 60  # one update per chunk: the run outlasts the few ms it takes to kill it
 COMMON = ["--seeds", "2", "--updates", str(UPDATES), "--chunk", "1", "--seed", "3"]
@@ -41,7 +40,7 @@ def _spacemarl(*args: str) -> list[str]:
 
 
 def _checkpoint_done(path: Path) -> int:
-    return int(serialization.msgpack_restore(path.read_bytes())["done"])
+    return int(read_checked_pytree(path)["done"])
 
 
 @pytest.mark.parametrize("algo", sorted(RUNS))

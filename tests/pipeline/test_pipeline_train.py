@@ -11,16 +11,16 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from flax import serialization
 
 from pipeline.tiny import assert_trees_equal, corridor_a2c
 from spacemarl.algos.a2c import A2C
 from spacemarl.pipeline import CHECKPOINT, build, read_spec, train
 from spacemarl.pipeline.train import METRICS_FILE, SPEC_FILE, ChunkRunner, read_metrics
+from spacemarl.storage import read_checked_pytree
 
 
 def _done(path: Path) -> int:
-    return int(serialization.msgpack_restore(path.read_bytes())["done"])
+    return int(read_checked_pytree(path)["done"])
 
 
 def test_interrupted_and_resumed_run_is_bit_identical(tmp_path: Path) -> None:
@@ -86,7 +86,7 @@ def test_checkpoint_every_and_files(tmp_path: Path) -> None:
     assert _done(tmp_path / CHECKPOINT) == 6
     assert json.loads((tmp_path / SPEC_FILE).read_text()) == spec.to_json()
     assert json.loads((tmp_path / METRICS_FILE).read_text())["done"] == 6
-    raw = serialization.msgpack_restore((tmp_path / CHECKPOINT).read_bytes())
+    raw = read_checked_pytree(tmp_path / CHECKPOINT)
     assert set(raw) == {"state", "metrics", "done"}
     assert np.asarray(raw["state"]["updates"]).tolist() == [6, 6]
 

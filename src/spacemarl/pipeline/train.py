@@ -14,12 +14,21 @@ With a ``run_dir`` it keeps there, atomically rewritten:
 
 ``resume=True`` continues from the checkpoint and is bit-identical to an uninterrupted run
 (the same chunks with the same keys), also after the process was killed. A chunk whose metrics
-turn NaN or inf stops the run before anything of it is written, so the checkpoint on disk is
-the last good one. A folder whose ``spec.json`` describes another run is refused.
+or state turn NaN or inf stops the run before anything of it is written, so the checkpoint on
+disk is the last good one. A folder whose ``spec.json`` describes another run is refused.
+
+Before anything is allocated or compiled the run's memory is estimated
+(:mod:`spacemarl.pipeline.memory`) and a run that cannot fit is refused with the figures; the
+output folder is checked before anything compiles. A checkpoint carries the SHA-256 of its
+content and is verified when read: the checksum, every leaf's shape and dtype against what
+``init`` builds for the spec, the updates done within the spec's budget and on a chunk
+boundary, the environment parameters it holds equal to the spec's, no NaN (nor an infinity
+where ``init`` builds finite values) — each refusal names the file and the field.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,12 +39,25 @@ import numpy as np
 from flax import serialization
 
 from spacemarl.algos.api import Algorithm, Metrics
-from spacemarl.algos.common.driver import run_chunked
+from spacemarl.algos.common.driver import StateGuard, run_chunked
 from spacemarl.core.env import MultiAgentEnv
 from spacemarl.core.params import check_int
 from spacemarl.pipeline.curves import learning_curves
+from spacemarl.pipeline.memory import (
+    MemoryEstimate,
+    check_run_memory,
+    largest_intermediate,
+    state_bytes,
+    tree_bytes,
+)
 from spacemarl.pipeline.spec import RunSpec, build
-from spacemarl.storage import read_json, save_pytree, write_json_atomic
+from spacemarl.storage import (
+    check_writable_dir,
+    read_checked_pytree,
+    read_json,
+    save_checked_pytree,
+    write_json_atomic,
+)
 
 CHECKPOINT = "checkpoint.msgpack"
 SPEC_FILE = "spec.json"
@@ -79,18 +101,45 @@ def init_states(spec: RunSpec, algo: Algorithm[Any], params: Any) -> Any:
 
 
 class ChunkRunner:
-    """``jit(vmap(algo.run(·, n)))``, compiled once per chunk size ``n``."""
+    """``jit(vmap(algo.run(·, n)))``, compiled once per chunk size ``n``.
 
-    def __init__(self, algo: Algorithm[Any]) -> None:
+    Args:
+        algo: the learner.
+        on_trace: called with the traced chunk (``jax.stages.Traced``) and ``n`` when a chunk
+            size is first traced — before it compiles (the memory check); the call then reuses
+            that trace.
+    """
+
+    def __init__(self, algo: Algorithm[Any], on_trace: Any = None) -> None:
         self.algo = algo
+        self.on_trace = on_trace
         self.compiled: dict[int, Any] = {}
 
     def __call__(self, state: Any, n: int) -> tuple[Any, Metrics]:
         """Run ``n`` updates of every seed; metrics leaves ``(seeds, n, …)``."""
         if n not in self.compiled:
             algo = self.algo
-            self.compiled[n] = jax.jit(jax.vmap(lambda s: algo.run(s, n)))
+            jitted = jax.jit(jax.vmap(lambda s: algo.run(s, n)))
+            if self.on_trace is not None:
+                self.on_trace(jitted.trace(state), n)  # jit reuses this trace when called
+            self.compiled[n] = jitted
         return self.compiled[n](state)
+
+
+def initial_state(
+    spec: RunSpec, algo: Algorithm[Any], params: Any, available: int | None = None
+) -> tuple[Any, MemoryEstimate]:
+    """The initial state of every seed, after checking that the state fits in memory.
+
+    The state's shapes come from the trace ``jit`` makes anyway, so the check is free; it runs
+    before ``init`` allocates anything. Returns the state and the estimate so far.
+    """
+    init = jax.jit(jax.vmap(algo.init, in_axes=(0, None)))
+    keys = spec.seed_keys()
+    traced = init.trace(keys, params)
+    estimate = MemoryEstimate(spec.seeds, state_bytes(algo, traced.out_info, spec.seeds))
+    check_run_memory(estimate, spec.label(), available)
+    return init(keys, params), estimate
 
 
 def metrics_template(algo: Algorithm[Any], state: Any, updates: int) -> Metrics:
@@ -125,22 +174,72 @@ def _check_folder(run_dir: Path, spec: RunSpec, resume: bool) -> bool:
     return checkpoint.exists()
 
 
-def load_checkpoint(
-    path: str | Path, algo: Algorithm[Any], state_template: Any
-) -> tuple[Any, Metrics | None, int]:
-    """Read a checkpoint written by :func:`train`: ``(state, metrics so far, updates done)``.
+def _env_params_fields(template: Any, restored: Any, params: Any) -> list[tuple[str, Any, Any]]:
+    """``(field, stored, expected)`` of every environment-parameter leaf held in the state."""
+    kind = type(params)
 
-    Every leaf is checked against the shapes and dtypes of ``state_template`` (the batched
-    initial state of the same spec), so a file of another learner setting is refused.
+    def is_params(x: Any) -> bool:
+        return isinstance(x, kind)
+
+    out = []
+    flat_t = jax.tree_util.tree_flatten_with_path(template, is_leaf=is_params)[0]
+    flat_r = jax.tree_util.tree_leaves(restored, is_leaf=is_params)
+    for (where, want), got in zip(flat_t, flat_r, strict=True):
+        if not is_params(want):
+            continue
+        inner_t = jax.tree_util.tree_flatten_with_path(want)[0]
+        inner_r = jax.tree_util.tree_leaves(got)
+        for (field, w), g in zip(inner_t, inner_r, strict=True):
+            name = f"{jax.tree_util.keystr(where)}{jax.tree_util.keystr(field)}"
+            out.append((name, g, w))
+    return out
+
+
+def load_checkpoint(
+    path: str | Path,
+    algo: Algorithm[Any],
+    state_template: Any,
+    spec: RunSpec | None = None,
+    params: Any = None,
+) -> tuple[Any, Metrics | None, int]:
+    """Read and verify a checkpoint written by :func:`train`: ``(state, metrics, updates done)``.
+
+    Verified, each refusal a ``ValueError`` naming the file and the field: the SHA-256 written
+    with it; every leaf's shape and dtype against ``state_template`` (the batched initial state
+    of the same spec); with ``spec``, the updates done within ``[1, spec.updates]`` and on a
+    chunk boundary; with ``params``, every environment parameter held in the state equal to
+    the spec's; no NaN in the state or the metrics, and no infinity where the initial state is
+    finite.
     """
-    raw = serialization.msgpack_restore(Path(path).read_bytes())
-    done = int(raw["done"])
+    raw = read_checked_pytree(path)
+    if not isinstance(raw, dict) or not {"state", "metrics", "done"} <= set(raw):
+        raise ValueError(f"{path}: not a training checkpoint (keys state, metrics, done expected)")
+    done_raw = np.asarray(raw["done"])
+    if done_raw.shape != () or not np.issubdtype(done_raw.dtype, np.integer):
+        raise ValueError(f"{path}: checkpoint field done = {raw['done']!r} is not an integer")
+    done = int(done_raw)
+    if spec is not None:
+        if not 1 <= done <= spec.updates:
+            raise ValueError(
+                f"{path}: checkpoint field done = {done} is outside this run's budget "
+                f"[1, updates = {spec.updates}]"
+            )
+        if done != spec.updates and done % spec.chunk:
+            raise ValueError(
+                f"{path}: checkpoint field done = {done} is not on a chunk boundary "
+                f"(chunk = {spec.chunk}) nor the end of the run ({spec.updates})"
+            )
     template = {
         "state": state_template,
         "metrics": metrics_template(algo, state_template, done),
         "done": np.int64(0),
     }
-    restored = serialization.from_state_dict(template, raw)
+    try:
+        restored = serialization.from_state_dict(template, raw)
+    except (ValueError, KeyError, TypeError) as error:
+        raise ValueError(
+            f"{path}: the checkpoint does not fit this run's state ({error})"
+        ) from None
     flat_t = jax.tree_util.tree_flatten_with_path(template)[0]
     flat_r = jax.tree_util.tree_leaves(restored)
     for (where, want), got in zip(flat_t, flat_r, strict=True):
@@ -150,6 +249,20 @@ def load_checkpoint(
                 f"{np.shape(got)} {np.asarray(got).dtype}; this run expects {np.shape(want)} "
                 f"{np.asarray(want).dtype}"
             )
+    if params is not None:
+        for name, got, want in _env_params_fields(state_template, restored["state"], params):
+            if not np.array_equal(np.asarray(got), np.asarray(want)):
+                shown = np.asarray(got).ravel()[:4].tolist()
+                expected = np.asarray(want).ravel()[:4].tolist()
+                raise ValueError(
+                    f"{path}: checkpoint environment parameter {name} = {shown} differs from "
+                    f"the spec's {expected}; a checkpoint never replaces the spec's environment"
+                )
+    try:
+        StateGuard(state_template).check(restored["state"], f"{path}: checkpoint")
+        StateGuard(template["metrics"]).check(restored["metrics"], f"{path}: checkpoint metrics")
+    except FloatingPointError as error:
+        raise ValueError(f"{str(error).split('; run stopped')[0]}: refused") from None
     state = jax.tree_util.tree_map(jax.numpy.asarray, restored["state"])
     metrics = jax.tree_util.tree_map(np.asarray, restored["metrics"]) if done else None
     return state, metrics, done
@@ -177,6 +290,7 @@ def train(
     checkpoint_every: int = 1,
     max_chunks: int | None = None,
     description: str | None = None,
+    available_memory: int | None = None,
 ) -> TrainResult:
     """Train ``spec``'s learner on its environment, every seed vmapped in one jitted call.
 
@@ -190,15 +304,19 @@ def train(
             chunk of this call).
         max_chunks: run at most this many chunks in this call (the rest on a later resume).
         description: the progress bar's label (default ``spec.label()``).
+        available_memory: bytes the run may use (default: the device's limit, else the
+            machine's RAM); a run estimated above it is refused before anything is allocated.
 
     Returns:
         The :class:`TrainResult` (``done < spec.updates`` only when ``max_chunks`` stopped it).
 
     Raises:
-        ValueError: ``run_dir`` belongs to another spec, or ``resume`` without ``run_dir``.
+        ValueError: ``run_dir`` belongs to another spec, cannot be written, holds a checkpoint
+            that fails verification (named), or ``resume`` without ``run_dir``.
         FileExistsError: ``run_dir`` holds a checkpoint and ``resume`` is False.
-        FloatingPointError: a metric turned NaN or inf (names it; the checkpoint on disk is
-            the last good one).
+        FloatingPointError: a metric or a state leaf turned NaN or inf (names it; the
+            checkpoint on disk is the last good one).
+        MemoryError: the run cannot fit in memory (with the estimate), or an allocation failed.
     """
     check_int("train", "checkpoint_every", checkpoint_every, 1)
     if max_chunks is not None:
@@ -206,15 +324,19 @@ def train(
     if resume and run_dir is None:
         raise ValueError("train: resume=True needs a run_dir holding the checkpoint")
     folder = Path(run_dir) if run_dir is not None else None
+    if folder is not None:
+        check_writable_dir(folder, "run folder")  # before anything compiles
     # before anything is built: a folder of another run is refused as such
     has_checkpoint = folder is not None and _check_folder(folder, spec, resume)
     env, params, algo = build(spec)
-    state = init_states(spec, algo, params)
+    state, estimate = initial_state(spec, algo, params, available_memory)
     done = 0
     history: list[Any] = []
     if folder is not None:
         if has_checkpoint:
-            state, metrics, done = load_checkpoint(folder / CHECKPOINT, algo, state)
+            state, metrics, done = load_checkpoint(
+                folder / CHECKPOINT, algo, state, spec=spec, params=params
+            )
             if metrics is not None:
                 history.append(metrics)
         # the spec first: a checkpoint or metrics file always has its spec beside it
@@ -231,10 +353,23 @@ def train(
         write_metrics(folder, spec, merged, finished)
         last = finished >= spec.updates or chunks[0] == max_chunks
         if last or chunks[0] % checkpoint_every == 0:
-            save_pytree(folder / CHECKPOINT, {"state": s, "metrics": merged, "done": finished})
+            save_checked_pytree(
+                folder / CHECKPOINT, {"state": s, "metrics": merged, "done": finished}
+            )
+
+    estimates = [estimate]
+
+    def check_chunk_memory(traced: Any, n: int) -> None:
+        # the whole figure, from the chunk's own trace, before it compiles
+        estimates[0] = dataclasses.replace(
+            estimates[0],
+            working=max(estimates[0].working, largest_intermediate(traced.jaxpr.jaxpr)),
+            metrics=max(estimates[0].metrics, tree_bytes(traced.out_info[1])),
+        )
+        check_run_memory(estimates[0], f"{spec.label()} (chunks of {n} updates)", available_memory)
 
     state, _ = run_chunked(
-        ChunkRunner(algo),
+        ChunkRunner(algo, on_trace=check_chunk_memory),
         state,
         spec.updates,
         spec.chunk,
@@ -244,6 +379,7 @@ def train(
         update_axis=1,
         start=done,
         max_chunks=max_chunks,
+        memory_note=f"estimated {estimates[0].describe()}",
     )
     metrics = _concat(history) if history else metrics_template(algo, state, 0)
     updates_done = int(np.shape(metrics.episodes.finished)[1])
