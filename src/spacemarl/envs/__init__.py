@@ -10,6 +10,9 @@ from spacemarl.envs.eos import make_eos
 from spacemarl.envs.rover import PRESETS as ROVER_PRESETS
 from spacemarl.envs.rover import heuristic_policy as rover_heuristic
 from spacemarl.envs.rover import make_rover
+from spacemarl.envs.ship_tracking import PRESETS as SHIP_TRACKING_PRESETS
+from spacemarl.envs.ship_tracking import heuristic_policy as ship_tracking_heuristic
+from spacemarl.envs.ship_tracking import make_ship_tracking
 from spacemarl.envs.toy import (
     BANDIT_PRESETS,
     CORRIDOR_PRESETS,
@@ -92,4 +95,23 @@ register(
     heuristic=eos_heuristic,
 )
 
-__all__ = ["make_eos", "make_rover"]
+
+def _ship_tracking_frame(env: Any, params: Any, states: Sequence[Any]) -> Any:
+    """The ship-tracking renderer (map, ship and its wake, footprints, ground tracks),
+    imported on first use like the rover's."""
+    from spacemarl.envs.ship_tracking.render import render_frame
+
+    return render_frame(env, params, states)
+
+
+register(
+    "ship-tracking-v0",
+    make_ship_tracking,
+    SHIP_TRACKING_PRESETS,
+    "exp1",
+    "LEO satellites tilt cameras to track a ship between ports (seed 004)",
+    heuristic=ship_tracking_heuristic,
+    renderer=_ship_tracking_frame,
+)
+
+__all__ = ["make_eos", "make_rover", "make_ship_tracking"]
