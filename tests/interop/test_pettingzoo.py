@@ -568,3 +568,107 @@ def test_masked_discrete_samples_only_the_current_allowed_actions() -> None:
     assert space.contains(np.int32(0)) and space.n == 5  # the mask is state, not space
     current[0] = np.zeros(5, dtype=bool)  # nothing allowed: fall back to the whole space
     assert 0 <= int(space.sample()) < 5
+
+
+# -- masked actions for maskless learners (invalid_action) and action_masks() ---------------------
+def test_invalid_action_noop_replaces_masked_actions(toy_env: ToyEnv) -> None:
+    adapter = SpacemarlParallelEnv(
+        toy_env, toy_env.default_params(), invalid_action="noop", noop_action=1
+    )
+    adapter.reset(seed=0)
+    _, _, _, _, infos = adapter.step({"toy_0": 2, "toy_1": 2, "toy_2": 0})
+    # toy_0's masked 2 became the no-op 1 (move 0); the others moved +1 and -1
+    assert np.asarray(adapter.jax_state.pos).tolist() == [0.0, 1.0, -1.0]
+    assert {a: info["action_replaced"] for a, info in infos.items()} == {
+        "toy_0": True,
+        "toy_1": False,
+        "toy_2": False,
+    }
+    with pytest.raises(ValueError, match=re.escape("toy_1: action 3 is outside Discrete(3)")):
+        adapter.step({"toy_0": 0, "toy_1": 3, "toy_2": 0})  # only masked actions are replaced
+
+
+def test_invalid_action_noop_that_is_masked_is_an_error(toy_env: ToyEnv) -> None:
+    adapter = SpacemarlParallelEnv(
+        toy_env, toy_env.default_params(), invalid_action="noop", noop_action=2
+    )
+    adapter.reset(seed=0)
+    with pytest.raises(ValueError, match=r"toy_0: action 2 is masked out .*noop_action 2"):
+        adapter.step({"toy_0": 2, "toy_1": 1, "toy_2": 1})
+
+
+def test_invalid_action_resample_is_allowed_and_seeded(toy_env: ToyEnv) -> None:
+    params = toy_env.default_params()
+
+    def first_move(seed: int) -> float:
+        adapter = SpacemarlParallelEnv(toy_env, params, invalid_action="resample")
+        adapter.reset(seed=seed)
+        _, _, _, _, infos = adapter.step({"toy_0": 2, "toy_1": 1, "toy_2": 1})
+        assert infos["toy_0"]["action_replaced"] and not infos["toy_1"]["action_replaced"]
+        return float(np.asarray(adapter.jax_state.pos)[0])
+
+    moves = [first_move(seed) for seed in range(24)]
+    assert set(moves) == {-1.0, 0.0}  # actions 0 and 1, never the masked 2 (+1)
+    assert moves == [first_move(seed) for seed in range(24)]  # same seed, same draw
+
+
+def test_invalid_action_options_are_checked(
+    toy_env: ToyEnv, rover_envs: dict[str, tuple[Any, Any]]
+) -> None:
+    params = toy_env.default_params()
+    with pytest.raises(ValueError, match="invalid_action 'skip' is not one of"):
+        SpacemarlParallelEnv(toy_env, params, invalid_action="skip")
+    with pytest.raises(ValueError, match="needs noop_action"):
+        SpacemarlParallelEnv(toy_env, params, invalid_action="noop")
+    with pytest.raises(ValueError, match=re.escape("noop_action 3 is outside Discrete(3)")):
+        SpacemarlParallelEnv(toy_env, params, invalid_action="noop", noop_action=3)
+    env, rover_params = rover_envs["paper-fig4"]
+    with pytest.raises(ValueError, match="replaces masked discrete actions"):
+        SpacemarlParallelEnv(env, rover_params, invalid_action="resample")
+
+
+def test_action_masks(toy_env: ToyEnv, rover: SpacemarlParallelEnv) -> None:
+    adapter = SpacemarlParallelEnv(toy_env, toy_env.default_params())
+    with pytest.raises(RuntimeError, match="before reset"):
+        adapter.action_masks()
+    _, infos = adapter.reset(seed=0)
+    masks = adapter.action_masks()
+    assert masks.dtype == np.int8
+    assert masks.tolist() == [[1, 1, 0], [1, 1, 1], [1, 1, 1]]
+    for agent, info in infos.items():
+        np.testing.assert_array_equal(
+            masks[adapter.possible_agents.index(agent)], info["action_mask"]
+        )
+    adapter.step(dict.fromkeys(adapter.agents, 1))
+    adapter.step(dict.fromkeys(adapter.agents, 1))  # toy_2 fails at step 2
+    assert adapter.action_masks().tolist() == [[1, 1, 0], [1, 1, 1], [0, 0, 0]]
+    with pytest.raises(TypeError, match="not Discrete"):
+        rover.action_masks()
+
+
+def test_action_masks_through_supersuit() -> None:
+    import supersuit
+
+    from spacemarl.interop import ActionMaskVecEnv, masks_from_infos
+
+    env = ToyEnv(terminate_at=3)
+    params = ToyParams(death_step=100)  # SuperSuit wants a fixed team
+    vec = supersuit.pettingzoo_env_to_vec_env_v1(SpacemarlParallelEnv(env, params))
+    vec = ActionMaskVecEnv(supersuit.concat_vec_envs_v1(vec, 2, num_cpus=0))
+    assert vec.num_envs == 6
+    with pytest.raises(RuntimeError, match="before reset"):
+        vec.action_masks()
+    vec.reset(seed=0)
+    want = np.array([[1, 1, 0], [1, 1, 1], [1, 1, 1]] * 2, dtype=bool)
+    rng = np.random.default_rng(0)
+    for _ in range(7):  # across two auto-resets (episodes of 3 steps)
+        masks = vec.action_masks()
+        np.testing.assert_array_equal(masks, want)
+        actions = np.array([rng.choice(np.flatnonzero(row)) for row in masks], dtype=np.int32)
+        vec.step(actions)  # an action outside a mask would raise
+    assert masks_from_infos([{}, {"action_mask": np.array([0, 1], np.int8)}], 2).tolist() == [
+        [True, True],
+        [False, True],
+    ]
+    with pytest.raises(ValueError, match=re.escape("infos[0]['action_mask'] has shape (3,)")):
+        masks_from_infos([{"action_mask": np.ones(3)}], 2)

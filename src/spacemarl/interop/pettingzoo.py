@@ -237,11 +237,12 @@ class SpacemarlParallelEnv(ParallelEnv[str, np.ndarray, Any]):
 
     Agents are named ``f"{agent_prefix(env.name)}_{i}"`` (``rover_0``, ``matrixgame_1``: the
     environment's name in lower-case letters only, PettingZoo's recommended form). Observations
-    are ``float32`` NumPy arrays of the observation spec's shape; rewards are Python floats; ``infos[agent]`` holds the
-    environment's metrics as plain Python/NumPy (see :func:`to_python`; a non-mapping metrics
-    value goes under ``"metrics"``) and, for a ``Discrete`` action space, ``action_mask``: the
-    agent's row of the time step's mask, ``(n,) np.int8`` (PettingZoo's idiom
-    ``env.action_space(a).sample(info[a]["action_mask"])`` then works). Continuous and
+    are ``float32`` NumPy arrays of the observation spec's shape; rewards are Python floats;
+    ``infos[agent]`` holds the environment's metrics as plain Python/NumPy (see
+    :func:`to_python`; a non-mapping metrics value goes under ``"metrics"``) and, for a
+    ``Discrete`` action space, ``action_mask``: the agent's row of the time step's mask,
+    ``(n,) np.int8`` (PettingZoo's idiom ``env.action_space(a).sample(info[a]["action_mask"])``
+    then works). Continuous and
     multi-discrete spaces carry no mask in ``info``.
 
     Agents whose ``alive`` flag is False are not in ``agents``: those dead at reset never appear,
