@@ -142,8 +142,9 @@ def test_every_registered_learner_at_its_known_answer_size(name: str) -> None:
         pytest.fail(f"{name} registers no known-answer task to benchmark it at a tiny size")
     task = spec.known_answers[0]
     setting = BenchSetting(task.env_id, task.preset, task.overrides)
+    # the profile has its own test (test_bench_learners_profile.py); here only the rates
     result = learners.bench_learners(
-        [name], {name: task.config}, (setting,), seeds=2, updates=2, repeats=1
+        [name], {name: task.config}, (setting,), seeds=2, updates=2, repeats=1, profile=False
     )
     (row,) = result["results"]
     assert "error" not in row, row

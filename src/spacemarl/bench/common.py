@@ -108,16 +108,36 @@ class Timing:
         first_call_s: the first execution of the compiled function.
         seconds: each of the ``repeats`` timed calls after the first.
         median_s: their median.
+        memory: the compiled call's buffer sizes (:func:`compiled_memory`), or None.
     """
 
     compile_s: float
     first_call_s: float
     seconds: tuple[float, ...]
+    memory: dict[str, int] | None = None
 
     @property
     def median_s(self) -> float:
         """Median of :attr:`seconds`."""
         return statistics.median(self.seconds)
+
+
+MEMORY_FIELDS = ("argument", "output", "temp", "alias", "generated_code")
+
+
+def compiled_memory(compiled: Any) -> dict[str, int] | None:
+    """XLA's buffer sizes of a compiled function (``memory_analysis()``), in bytes, and
+    ``peak = argument + output + temp − alias``: what one call holds at once on the device
+    (None where the backend reports nothing)."""
+    try:
+        stats = compiled.memory_analysis()
+    except (AttributeError, NotImplementedError, RuntimeError):
+        return None
+    if stats is None:
+        return None
+    out = {name: int(getattr(stats, f"{name}_size_in_bytes", 0)) for name in MEMORY_FIELDS}
+    out["peak"] = out["argument"] + out["output"] + out["temp"] - out["alias"]
+    return out
 
 
 def time_jitted(
@@ -179,7 +199,12 @@ def time_interleaved(
             t0 = time.perf_counter()
             outs[name] = jax.block_until_ready(compiled[name](arg))
             seconds[name].append(time.perf_counter() - t0)
-    return {name: Timing(compile_s[name], first_s[name], tuple(seconds[name])) for name in parts}
+    return {
+        name: Timing(
+            compile_s[name], first_s[name], tuple(seconds[name]), compiled_memory(compiled[name])
+        )
+        for name in parts
+    }
 
 
 def ratio(value: float, reference: float) -> float:

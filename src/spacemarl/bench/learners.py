@@ -29,16 +29,43 @@ update is a rollout and its gradient steps, or a generation), ``compile_s`` and
 ``first_call_s`` apart. With JAX's persistent compilation cache on, ``compile_s`` may be a
 cache read (the machine header names the cache folder).
 
+Memory (``memory``): XLA's buffer sizes of the compiled call (``memory_analysis``: arguments
+— the training states — outputs, temporaries; ``peak_mb`` = argument + output + temp − alias,
+what one call holds at once on the device), the process's peak resident set after the learner
+(``peak_rss_mb``: the maximum since the process started, so over every learner benchmarked
+before it too) and, where the device reports it (GPU), its ``peak_bytes_in_use``.
+
+Profile (``profile``, learners with ``num_envs`` and ``rollout_length`` config fields: the
+on-policy ones), timed in the same rounds as the training call (``time_interleaved``), each part
+``updates × rollout_length`` vectorised steps of ``num_envs`` environments per seed, vmapped
+over the seeds like the training call:
+
+- ``env``: the environments alone — uniform random allowed actions (one masked categorical or
+  uniform draw per step for all environments), ``step_envs`` in a scan;
+- ``collect_random``: the shared :class:`~spacemarl.algos.common.collector.Collector` with those
+  random actions (adds the episode tracker, the transition record, the key splits);
+- ``collect``: the Collector with the learner's stochastic acting policy (``make_policy(…,
+  deterministic=False)`` of the initial parameters, through ``act_sampler``).
+
+Shares of the training call's median: ``env``; ``bookkeeping`` = collect_random − env;
+``acting`` = collect − collect_random (policy forward passes and sampling); ``learning`` = the
+training call − collect (returns / advantages, losses, gradient steps, optimiser, metrics — and
+whatever a learner records while collecting beyond the acting policy, e.g. PPO's values and
+log-probabilities). Differences of medians of a loaded machine can come out slightly negative.
+
 Command line::
 
     spacemarl bench learners                          # every registered learner, quick size
     spacemarl bench learners --algos a2c --config a2c.num_envs=64 --seeds 4
     spacemarl bench learners --algos a2c,dqn --env eos-v0 --preset single
+    spacemarl bench learners --algos ippo,mappo,mapoca --on eos-v0:direct-3-heterogeneous \
+        --on corridor-v0:team --every                 # each learner on both settings
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -48,14 +75,16 @@ import jax
 
 from spacemarl.bench.common import (
     DEFAULT_RESULTS,
+    Timing,
     format_machine,
     format_rate,
     load_average,
     machine_header,
     parse_setting,
+    peak_rss_mb,
     positive_int,
     save_result,
-    time_jitted,
+    time_interleaved,
     to_jsonable,
 )
 from spacemarl.bench.steps import count_steps
@@ -112,6 +141,34 @@ def throughput(
     }
 
 
+def accepted_settings(
+    name: str,
+    config: Mapping[str, Any] | None,
+    settings: Sequence[BenchSetting] = DEFAULT_SETTINGS,
+) -> tuple[list[tuple[BenchSetting, Any, Any, Any]], list[str]]:
+    """Every one of ``settings`` that learner ``name`` accepts, with the learner built on it.
+
+    Returns:
+        ``([(setting, algo, env, params), …], refusals)``: the accepted settings in order and
+        one line per refused one (its ``ValueError``).
+    """
+    import spacemarl.algos  # registers the learners
+    import spacemarl.envs  # noqa: F401  (registers the environments)
+    from spacemarl.algos.api import make_algorithm
+    from spacemarl.core.registry import make
+
+    accepted, refusals = [], []
+    for setting in settings:
+        env, params = make(setting.env_id, setting.preset, **dict(setting.overrides))
+        try:
+            algo = make_algorithm(name, env, dict(config or {}))
+        except ValueError as err:
+            refusals.append(f"{setting.env_id} ({setting.preset or 'default'}): {err}")
+            continue
+        accepted.append((setting, algo, env, params))
+    return accepted, refusals
+
+
 def choose_setting(
     name: str,
     config: Mapping[str, Any] | None,
@@ -125,21 +182,134 @@ def choose_setting(
     Raises:
         ValueError: no setting fits; the message gives every setting's refusal.
     """
-    import spacemarl.algos  # registers the learners
-    import spacemarl.envs  # noqa: F401  (registers the environments)
-    from spacemarl.algos.api import make_algorithm
-    from spacemarl.core.registry import make
+    accepted, refusals = accepted_settings(name, config, settings)
+    if not accepted:
+        raise ValueError(f"bench learners: no setting fits {name!r}: " + "; ".join(refusals))
+    return accepted[0]
 
-    refusals = []
-    for setting in settings:
-        env, params = make(setting.env_id, setting.preset, **dict(setting.overrides))
-        try:
-            algo = make_algorithm(name, env, dict(config or {}))
-        except ValueError as err:
-            refusals.append(f"{setting.env_id} ({setting.preset or 'default'}): {err}")
-            continue
-        return setting, algo, env, params
-    raise ValueError(f"bench learners: no setting fits {name!r}: " + "; ".join(refusals))
+
+PROFILE_PARTS = ("env", "bookkeeping", "acting", "learning")
+
+
+def profile_functions(algo: Any, updates: int) -> dict[str, Any] | None:
+    """The profile's timed parts of an on-policy learner (module docstring), or None.
+
+    Each part maps ``(loop, policy_params, env_params)`` — a batch over seeds is made by
+    ``vmap`` — to ``((loop, policy_params, env_params), checksum)``, so calls chain like the
+    training call's; the checksum (a sum over the recorded transitions) keeps XLA from
+    dropping the record.
+
+    Args:
+        algo: a built learner; profiled if its config has ``num_envs`` and ``rollout_length``.
+        updates: updates per call (the parts step ``updates × rollout_length`` times).
+
+    Returns:
+        ``{"start": start(key, env_params) -> EnvLoop, "env": …, "collect_random": …,
+        "collect": …}`` or None for a learner without those config fields.
+    """
+    import jax.numpy as jnp
+
+    from spacemarl.algos.common.collector import Collector, act_sampler
+    from spacemarl.algos.common.distributions import MaskedCategorical
+    from spacemarl.algos.common.vec_env import step_envs
+    from spacemarl.core.spaces import Discrete
+
+    cfg = algo.config
+    if not (hasattr(cfg, "num_envs") and hasattr(cfg, "rollout_length")):
+        return None
+    env = algo.env
+    spec_params = env.default_params()  # the action spec is static; only its shape is read
+    collector = Collector(env, int(cfg.num_envs), record_global_state=algo.requires.global_state)
+    length = int(cfg.rollout_length)
+
+    space = env.action_spec(spec_params)
+
+    def random_actions(ts: Any, key: Any) -> Any:
+        # one draw for the whole batch, as the learners' samplers do, so that the acting
+        # share is the policy's cost and not a difference of sampling schemes
+        if isinstance(space, Discrete):
+            logits = jnp.zeros(ts.action_mask.shape, jnp.float32)
+            return MaskedCategorical.create(logits, ts.action_mask).sample(key)
+        shape = (*ts.reward.shape, *space.shape)
+        low = jnp.broadcast_to(jnp.asarray(space.low, jnp.float32), shape)
+        high = jnp.broadcast_to(jnp.asarray(space.high, jnp.float32), shape)
+        return jax.random.uniform(key, shape, jnp.float32, low, high)
+
+    def random_sampler(ts: Any, key: Any, carry: Any) -> Any:
+        return random_actions(ts, key), (), carry
+
+    def checksum(rollout: Any) -> Any:
+        return sum(jnp.sum(leaf.astype(jnp.float32)) for leaf in jax.tree_util.tree_leaves(rollout))
+
+    def collect_with(policy: bool) -> Any:
+        def part(arg: Any) -> Any:
+            loop, policy_params, env_params = arg
+            sample = (
+                act_sampler(algo.make_policy(policy_params, deterministic=False))
+                if policy
+                else random_sampler
+            )
+
+            def body(lp: Any, _: None) -> Any:
+                lp, rollout = collector.collect(lp, sample, env_params, length)
+                return lp, checksum(rollout)
+
+            loop, sums = jax.lax.scan(body, loop, None, length=updates)
+            return (loop, policy_params, env_params), jnp.sum(sums)
+
+        return part
+
+    def env_only(arg: Any) -> Any:
+        loop, policy_params, env_params = arg
+
+        def body(carry: Any, _: None) -> Any:
+            env_state, ts, key = carry
+            key, k_act, k_env = jax.random.split(key, 3)
+            env_state, ts = step_envs(env, k_env, env_state, random_actions(ts, k_act), env_params)
+            return (env_state, ts, key), jnp.sum(ts.reward)
+
+        (env_state, ts, key), rewards = jax.lax.scan(
+            body, (loop.env_state, loop.timestep, loop.key), None, length=updates * length
+        )
+        loop = dataclasses.replace(loop, env_state=env_state, timestep=ts, key=key)
+        return (loop, policy_params, env_params), jnp.sum(rewards)
+
+    def start(key: Any, env_params: Any) -> Any:
+        k_reset, k_loop = jax.random.split(key)
+        return collector.start(k_reset, k_loop, env_params, algo.init_carry())
+
+    return {
+        "start": start,
+        "env": env_only,
+        "collect_random": collect_with(False),
+        "collect": collect_with(True),
+    }
+
+
+def profile_shares(timings: Mapping[str, Timing]) -> dict[str, float]:
+    """Shares of the training call's median (``"run"``) by part (module docstring)."""
+    run = timings["run"].median_s
+    env = timings["env"].median_s
+    random = timings["collect_random"].median_s
+    collect = timings["collect"].median_s
+    seconds = {
+        "env": env,
+        "bookkeeping": random - env,
+        "acting": collect - random,
+        "learning": run - collect,
+    }
+    return {part: seconds[part] / run for part in PROFILE_PARTS}
+
+
+def _memory_row(timing: Timing) -> dict[str, Any]:
+    mb = 2.0**20
+    row: dict[str, Any] = {"peak_rss_mb": peak_rss_mb()}
+    if timing.memory is not None:
+        row.update({f"{k}_mb": v / mb for k, v in timing.memory.items()})
+    stats = jax.devices()[0].memory_stats()
+    if stats and "peak_bytes_in_use" in stats:
+        row["device_peak_mb"] = stats["peak_bytes_in_use"] / mb
+    return row
 
 
 def bench_learner(
@@ -150,37 +320,71 @@ def bench_learner(
     updates: int = 20,
     repeats: int = 3,
     seed: int = 0,
+    profile: bool = True,
 ) -> dict[str, Any]:
-    """Training throughput of one registered learner (protocol in the module docstring).
+    """Training throughput of one registered learner on the first of ``settings`` it accepts
+    (protocol in the module docstring); :func:`bench_built` has the details."""
+    setting, algo, env, params = choose_setting(name, config, settings)
+    return bench_built(
+        name, config, setting, algo, env, params, seeds, updates, repeats, seed, profile
+    )
+
+
+def bench_built(
+    name: str,
+    config: Mapping[str, Any] | None,
+    setting: BenchSetting,
+    algo: Any,
+    env: Any,
+    params: Any,
+    seeds: int = 1,
+    updates: int = 20,
+    repeats: int = 3,
+    seed: int = 0,
+    profile: bool = True,
+) -> dict[str, Any]:
+    """Training throughput, memory and profile of learner ``algo`` built on ``setting``.
 
     Args:
-        name: a registered learner.
-        config: config fields that differ from the learner's defaults.
-        settings: environments to try, in order (the first the learner accepts is used).
+        name: the registered learner's name; config: its config overrides.
+        setting, algo, env, params: from :func:`accepted_settings`.
         seeds: runs vmapped together.
         updates: updates per call of ``algo.run`` (static: one compile).
         repeats: timed calls after the first.
         seed: base PRNG seed of the runs.
+        profile: also time the profile's parts (on-policy learners).
 
     Returns:
         A JSON-ready dict: ``algo``, ``summary``, ``env_id``, ``preset``, ``overrides``,
         ``num_agents``, ``config`` (every field), ``config_overrides``, ``seeds``,
         ``updates_per_call``, ``env_steps_per_call`` (all seeds), ``env_steps_per_update``
         (one seed), ``compile_s``, ``first_call_s``, ``seconds`` (each timed call),
-        ``median_s`` and the rates of :func:`throughput` at the median.
+        ``median_s``, the rates of :func:`throughput` at the median, ``memory`` and
+        ``profile`` (``None`` where not profiled; else ``median_s`` per part and ``shares``).
     """
     from spacemarl.algos.api import algorithm_spec, config_to_dict, make_algorithm
 
     for label, value in (("seeds", seeds), ("updates", updates), ("repeats", repeats)):
         if isinstance(value, bool) or not isinstance(value, int) or value < 1:
             raise ValueError(f"bench learners: {label} = {value!r} must be an integer ≥ 1")
-    setting, algo, env, params = choose_setting(name, config, settings)
     keys = jax.random.split(jax.random.PRNGKey(seed), seeds)
     init = jax.jit(jax.vmap(algo.init, in_axes=(0, None)))
     states = jax.block_until_ready(init(keys, params))
-    timing = time_jitted(
-        jax.vmap(lambda s: algo.run(s, updates)), lambda _: states, repeats, chain=True
-    )
+    parts: dict[str, Any] = {
+        "run": (jax.vmap(lambda s: algo.run(s, updates)), lambda _: states),
+    }
+    functions = profile_functions(algo, updates) if profile else None
+    if functions is not None:
+        start = jax.jit(jax.vmap(functions["start"], in_axes=(0, None)))
+        loops = start(jax.random.split(jax.random.PRNGKey(seed + 1), seeds), params)
+        batched_params = jax.tree_util.tree_map(
+            lambda x: jax.numpy.broadcast_to(x, (seeds, *jax.numpy.shape(x))), params
+        )
+        arg = jax.block_until_ready((loops, jax.vmap(algo.policy_params)(states), batched_params))
+        for part in ("env", "collect_random", "collect"):
+            parts[part] = (jax.vmap(functions[part]), lambda _, a=arg: a)
+    timings = time_interleaved(parts, repeats, chain=True)
+    timing = timings["run"]
 
     def counted_call(counter: Any) -> Any:
         learner = make_algorithm(name, counter, dict(config or {}))
@@ -190,6 +394,12 @@ def bench_learner(
     if env_steps <= 0:
         raise ValueError(f"bench learners: {name} took no environment step in {updates} updates")
     median = timing.median_s
+    profiled = None
+    if functions is not None:
+        profiled = {
+            "median_s": {part: timings[part].median_s for part in parts},
+            "shares": profile_shares(timings),
+        }
     return {
         "algo": name,
         "summary": algorithm_spec(name).summary,
@@ -208,6 +418,8 @@ def bench_learner(
         "seconds": list(timing.seconds),
         "median_s": median,
         **throughput(env_steps, updates, seeds, median, env.num_agents),
+        "memory": _memory_row(timing),
+        "profile": profiled,
     }
 
 
@@ -219,6 +431,8 @@ def bench_learners(
     updates: int = 20,
     repeats: int = 3,
     seed: int = 0,
+    every: bool = False,
+    profile: bool = True,
 ) -> dict[str, Any]:
     """:func:`bench_learner` for each of ``names`` (default: every registered learner).
 
@@ -228,7 +442,8 @@ def bench_learners(
     Args:
         names: learners to benchmark (``None``: :func:`registered_algorithms`).
         configs: per-learner config overrides, ``{name: {field: value}}``.
-        settings, seeds, updates, repeats, seed: as for :func:`bench_learner`.
+        settings, seeds, updates, repeats, seed, profile: as for :func:`bench_built`.
+        every: one row per setting the learner accepts (default: the first it accepts).
 
     Returns:
         ``kind``, ``protocol``, ``settings`` (the environments tried), ``seeds``,
@@ -248,12 +463,42 @@ def bench_learners(
     machine = machine_header()
     results: list[dict[str, Any]] = []
     for name in chosen:
+        config = configs.get(name)
         try:
-            results.append(
-                bench_learner(name, configs.get(name), settings, seeds, updates, repeats, seed)
-            )
+            accepted, refusals = accepted_settings(name, config, settings)
+            if not accepted:
+                raise ValueError(
+                    f"bench learners: no setting fits {name!r}: " + "; ".join(refusals)
+                )
         except Exception as err:  # one learner's failure is reported, not fatal
             results.append({"algo": name, "error": f"{type(err).__name__}: {err}"})
+            continue
+        for setting, algo, env, params in accepted if every else accepted[:1]:
+            try:
+                results.append(
+                    bench_built(
+                        name,
+                        config,
+                        setting,
+                        algo,
+                        env,
+                        params,
+                        seeds,
+                        updates,
+                        repeats,
+                        seed,
+                        profile,
+                    )
+                )
+            except Exception as err:
+                results.append(
+                    {
+                        "algo": name,
+                        "env_id": setting.env_id,
+                        "preset": setting.preset,
+                        "error": f"{type(err).__name__}: {err}",
+                    }
+                )
     return {
         "kind": RESULT_KIND,
         "protocol": (
@@ -262,6 +507,7 @@ def bench_learners(
             "env-steps counted in the traced call (StepCounter)"
         ),
         "settings": [to_jsonable(vars(s) | {"overrides": dict(s.overrides)}) for s in settings],
+        "every_setting": every,
         "seeds": seeds,
         "updates_per_call": updates,
         "repeats": repeats,
@@ -269,6 +515,19 @@ def bench_learners(
         "load_average_after": load_average(),
         "results": results,
     }
+
+
+def _profile_text(profile: Mapping[str, Any] | None) -> str:
+    if not profile:
+        return "—"
+    shares = profile["shares"]
+    return " / ".join(f"{100 * shares[part]:.0f}" for part in PROFILE_PARTS)
+
+
+def _peak_text(memory: Mapping[str, Any] | None) -> str:
+    if not memory or "peak_mb" not in memory:
+        return "—"
+    return f"{memory['peak_mb']:.2f}"
 
 
 def format_table(result: Mapping[str, Any]) -> str:
@@ -280,21 +539,36 @@ def format_table(result: Mapping[str, Any]) -> str:
         f"{'/'.join(str(x) for x in result.get('load_average_after', []))}",
         "",
         "| learner | env (preset) | agents | env-steps / update | team env-steps/s "
-        "| agent-steps/s | updates/s | compile s | first call s |",
-        "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+        "| agent-steps/s | updates/s | compile s | first call s | peak MB (XLA) "
+        "| % env / bookkeeping / acting / learning |",
+        "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- |",
     ]
     for row in result["results"]:
         if "error" in row:
-            lines.append(f"| {row['algo']} | failed: {row['error'][:100]} | | | | | | | |")
+            where = f"{row['env_id']} ({row['preset'] or 'default'}) " if "env_id" in row else ""
+            lines.append(
+                f"| {row['algo']} | {where}failed: {row['error'][:100]} | | | | | | | | | |"
+            )
             continue
         lines.append(
             f"| {row['algo']} | {row['env_id']} ({row['preset'] or 'default'}) | "
             f"{row['num_agents']} | {row['env_steps_per_update']:g} | "
             f"{format_rate(row['env_steps_per_s'])} | {format_rate(row['agent_steps_per_s'])} | "
             f"{format_rate(row['updates_per_s'])} | {row['compile_s']:.1f} | "
-            f"{row['first_call_s']:.2f} |"
+            f"{row['first_call_s']:.2f} | {_peak_text(row.get('memory'))} | "
+            f"{_profile_text(row.get('profile'))} |"
         )
     return "\n".join(lines)
+
+
+def parse_on(text: str) -> BenchSetting:
+    """``"ENV[:PRESET]"`` → a :class:`BenchSetting` (``--on``)."""
+    env_id, _, preset = text.partition(":")
+    if not env_id:
+        raise argparse.ArgumentTypeError(
+            f"--on expects ENV[:PRESET], e.g. eos-v0:single; got {text!r}"
+        )
+    return BenchSetting(env_id, preset or None)
 
 
 def parse_config_setting(text: str) -> tuple[str, str, Any]:
@@ -323,6 +597,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         + " that the learner accepts)",
     )
     parser.add_argument("--preset", default=None, help="preset of --env (default: its default)")
+    parser.add_argument(
+        "--on",
+        dest="on",
+        action="append",
+        type=parse_on,
+        default=[],
+        metavar="ENV[:PRESET]",
+        help="a setting to try, repeatable, in order (instead of --env and the defaults)",
+    )
+    parser.add_argument(
+        "--every",
+        action="store_true",
+        help="benchmark each learner on every setting it accepts (default: the first)",
+    )
+    parser.add_argument(
+        "--no-profile",
+        action="store_true",
+        help="skip the profile (env / bookkeeping / acting / learning) of on-policy learners",
+    )
     parser.add_argument(
         "--set",
         dest="settings",
@@ -360,8 +653,12 @@ def run_from_args(args: argparse.Namespace) -> int:
     """
     if args.env is None and (args.preset is not None or args.settings):
         raise ValueError("bench learners: --preset and --set need --env")
-    settings = (
-        DEFAULT_SETTINGS
+    if args.on and args.env is not None:
+        raise ValueError("bench learners: give --env or --on, not both")
+    settings: tuple[BenchSetting, ...] = (
+        tuple(args.on)
+        if args.on
+        else DEFAULT_SETTINGS
         if args.env is None
         else (BenchSetting(args.env, args.preset, dict(args.settings)),)
     )
@@ -370,7 +667,15 @@ def run_from_args(args: argparse.Namespace) -> int:
         configs.setdefault(algo, {})[field_name] = value
     names = None if args.algos is None else [n.strip() for n in args.algos.split(",") if n.strip()]
     result = bench_learners(
-        names, configs, settings, args.seeds, args.updates, args.repeats, args.seed
+        names,
+        configs,
+        settings,
+        args.seeds,
+        args.updates,
+        args.repeats,
+        args.seed,
+        every=args.every,
+        profile=not args.no_profile,
     )
     print(format_table(result))
     if not args.no_save:
