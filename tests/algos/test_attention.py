@@ -39,7 +39,7 @@ def reference(params: Any, x: np.ndarray, mask: np.ndarray) -> np.ndarray:
         return (v - mu) / np.sqrt(var + 1e-6) * p[name]["scale"] + p[name]["bias"]
 
     def dense(v: np.ndarray, name: str) -> np.ndarray:
-        return v @ p[name]["kernel"] + p[name]["bias"]
+        return v @ p[name]["kernel"] + p[name].get("bias", 0.0)  # the key has no bias
 
     alive = x[mask]
     h = layer_norm(alive, "embedding_norm")

@@ -5,7 +5,7 @@ mask instead of a ragged list, so shapes stay static under ``jit``/``vmap``. The
 Unity ML-Agents' ``ResidualSelfAttention`` (Cohen et al. 2021, used by MA-POCA):
 
     h   = LayerNorm(x)
-    q, k, v = h W_q, h W_k, h W_v                      (``num_heads`` heads of D / num_heads)
+    q, k, v = h W_q + b_q, h W_k, h W_v + b_v          (``num_heads`` heads of D / num_heads)
     a   = softmax over alive keys (q kᵀ / √(D / num_heads)) v
     out = LayerNorm(a W_o + h)                          (the residual joins the normalised input)
 
@@ -66,11 +66,14 @@ class ResidualSelfAttention(nn.Module):
         x = jnp.where(keep, x, 0.0)
         h = nn.LayerNorm(name="embedding_norm")(x)
 
-        def heads(name: str) -> Array:
-            y = nn.Dense(d, name=name)(h)
+        def heads(name: str, use_bias: bool = True) -> Array:
+            y = nn.Dense(d, use_bias=use_bias, name=name)(h)
             return jnp.reshape(y, (*y.shape[:-1], self.num_heads, head))  # (…, N, H, d_h)
 
-        q, k, v = heads("query"), heads("key"), heads("value")
+        # no key bias: it adds q·b to every logit of a query alike, which the softmax cancels, so
+        # its gradient is zero up to rounding and Adam would turn that rounding into steps of
+        # the learning rate's size (a parameter that drifts with the float noise of the batch)
+        q, k, v = heads("query"), heads("key", use_bias=False), heads("value")
         logits = jnp.einsum("...qhc,...khc->...hqk", q, k) / jnp.sqrt(jnp.float32(head))
         key_alive = mask[..., None, None, :]  # (…, 1, 1, N): broadcast over heads and queries
         weights = jax.nn.softmax(jnp.where(key_alive, logits, MASKED_LOGIT), axis=-1)

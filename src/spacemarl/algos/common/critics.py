@@ -21,11 +21,12 @@ with one encoder for observation-only entities and one for observation + action 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from spacemarl.algos.common.attention import ResidualSelfAttention, masked_mean
 from spacemarl.algos.common.networks import ACTIVATIONS, ValueMLP
@@ -147,16 +148,25 @@ class AttentionCritic(nn.Module):
     entities and mapped by an MLP to one value ``(…)``. Initialise with both groups so that both
     encoders exist, then call with one (the value) or both (a baseline).
 
+    With ``max_agents`` > 0 the number of alive entities ``n`` enters the value MLP too, as
+    ``2 n / max_agents − 1`` (−1 with nobody alive, +1 for a full team), beside
+    the pooled embedding: a mean over the alive entities cannot tell two agents from four,
+    and the team's future reward depends on how many remain (ML-Agents' ``MultiAgentNetworkBody``
+    appends the same scaled count, against the largest team seen so far; here the team's
+    fixed maximum).
+
     Attributes:
         embed_dim: entity embedding width (divisible by ``num_heads``).
         num_heads: attention heads.
         hidden_sizes, activation: the encoders' activation and the value MLP.
+        max_agents: the team's maximum size for the agent-count input (0: no count input).
     """
 
     embed_dim: int = 64
     num_heads: int = 4
     hidden_sizes: tuple[int, ...] = (64,)
     activation: str = "relu"
+    max_agents: int = 0
 
     @nn.compact
     def __call__(
@@ -183,6 +193,63 @@ class AttentionCritic(nn.Module):
         x = jnp.concatenate(entities, axis=-2)
         mask = jnp.concatenate(masks, axis=-1)
         h = ResidualSelfAttention(self.num_heads, name="attention")(x, mask)
-        return ValueMLP(tuple(self.hidden_sizes), self.activation, name="value")(
-            masked_mean(h, mask)
-        )
+        pooled = masked_mean(h, mask)
+        if self.max_agents > 0:
+            count = jnp.sum(mask.astype(jnp.float32), axis=-1, keepdims=True)
+            pooled = jnp.concatenate([pooled, 2.0 * count / self.max_agents - 1.0], axis=-1)
+        return ValueMLP(tuple(self.hidden_sizes), self.activation, name="value")(pooled)
+
+    def baselines(self, params: Any, obs: Array, obs_actions: Array, alive: Array) -> Array:
+        """``(…, N)`` every agent's counterfactual baseline ``b_j``.
+
+        Agent ``j``'s entities are its own observation (``obs (…, N, D_o)`` row ``j``, an
+        observation-only entity) and every other agent's observation + action
+        (``obs_actions (…, N, D_a)``, the rows ``k ≠ j``), each kept by ``alive (…, N)``.
+        """
+        n = obs.shape[-2]
+        if obs_actions.shape[:-1] != obs.shape[:-1] or alive.shape != obs.shape[:-1]:
+            raise ValueError(
+                f"AttentionCritic.baselines: obs {obs.shape}, obs_actions {obs_actions.shape} "
+                f"and alive {alive.shape} must agree up to the last axis (…, N)"
+            )
+        others = other_agents(n)  # (N, N − 1): row j lists every k ≠ j
+        own = obs[..., :, None, :]  # (…, N, 1, D_o)
+        own_alive = alive[..., :, None]
+        out = self.apply(params, own, own_alive, obs_actions[..., others, :], alive[..., others])
+        return cast(Array, out)
+
+    def value_and_baselines(
+        self, params: Any, obs: Array, obs_actions: Array, alive: Array
+    ) -> tuple[Array, Array]:
+        """``(…)`` the value and ``(…, N)`` every baseline in one pass of the network.
+
+        The ``N + 1`` entity sets differ only in their masks: set 0 keeps every alive agent's
+        observation and no observation + action entity (the value); set ``1 + j`` keeps agent
+        ``j``'s observation and the other alive agents' observations + actions (``b_j``). A
+        masked entity contributes nothing, so each set's value equals its own call of the
+        network (:meth:`baselines`, ``apply(params, obs, alive)``) up to float rounding, and
+        one traced network serves both uses (half the work to compile and differentiate).
+        """
+        n = obs.shape[-2]
+        if obs_actions.shape[:-1] != obs.shape[:-1] or alive.shape != obs.shape[:-1]:
+            raise ValueError(
+                f"AttentionCritic.value_and_baselines: obs {obs.shape}, obs_actions "
+                f"{obs_actions.shape} and alive {alive.shape} must agree up to the last axis"
+            )
+        lead = obs.shape[:-2]
+        others = other_agents(n)
+        obs_sets = jnp.broadcast_to(obs[..., None, :, :], (*lead, n + 1, n, obs.shape[-1]))
+        own = alive[..., None, :] & jnp.eye(n, dtype=bool)  # (…, N, N): set j keeps j only
+        obs_mask = jnp.concatenate([alive[..., None, :], own], axis=-2)
+        pairs = obs_actions[..., others, :]  # (…, N, N − 1, D_a)
+        act_sets = jnp.concatenate([pairs[..., :1, :, :], pairs], axis=-3)
+        pair_mask = alive[..., others]
+        act_mask = jnp.concatenate([jnp.zeros_like(pair_mask[..., :1, :]), pair_mask], axis=-2)
+        out = cast(Array, self.apply(params, obs_sets, obs_mask, act_sets, act_mask))  # (…, N + 1)
+        return out[..., 0], out[..., 1:]
+
+
+def other_agents(num_agents: int) -> np.ndarray:
+    """``(N, N − 1) int``: row ``j`` lists the agents other than ``j`` in increasing order."""
+    ids = np.arange(num_agents)
+    return np.stack([np.delete(ids, j) for j in range(num_agents)]).reshape(num_agents, -1)
