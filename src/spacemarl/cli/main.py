@@ -541,6 +541,12 @@ def build_parser(algo: str | None = None) -> argparse.ArgumentParser:
     )
     add_bench_commands(p_bench)
     p_bench.set_defaults(func=_cmd_bench)
+
+    from spacemarl.export import add_export_command
+    from spacemarl.site import add_report_command
+
+    add_export_command(sub)
+    add_report_command(sub)
     return parser
 
 
