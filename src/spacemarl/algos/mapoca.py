@@ -431,16 +431,6 @@ class MAPOCA(Algorithm[MAPOCAState]):
 
         return sample
 
-    def memory_bytes(self, n_seeds: int = 1) -> int:
-        """Bytes of one rollout's storage for ``n_seeds`` runs (MA-POCA keeps no replay)."""
-        params = jax.eval_shape(self._init_params, jax.random.PRNGKey(0))
-        return self.collector.rollout_bytes(
-            self.sampler(params["actor"]),
-            self.env.default_params(),
-            self.config.rollout_length,
-            n_seeds=n_seeds,
-        )
-
     def _init_params(self, key: Array) -> Any:
         k_actor, k_critic = jax.random.split(key)
         n = self.env.num_agents
