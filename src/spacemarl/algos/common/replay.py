@@ -120,3 +120,52 @@ def check_memory(required: int, what: str, available: int | None = None) -> None
             f"{what} needs about {format_bytes(required)} but only {format_bytes(limit)} is "
             "available; lower the buffer capacity, the number of environments or the seeds"
         )
+
+
+# -- sequence replay -----------------------------------------------------------------------------
+# A sequence buffer is a :class:`ReplayBuffer` whose rows are time steps of ``E`` environments
+# stepped in lockstep: leaves ``(capacity, E, …)``, written with :func:`replay_add` from a
+# collector's time-major rollout ``(T, E, …)``. Consecutive rows are consecutive steps of each
+# environment, so a window of rows is a sequence (episode ends inside it are marked by the
+# stored ``done`` flags; a recurrent learner resets its hidden state there).
+
+
+def sequence_starts(buffer: ReplayBuffer, length: int) -> Array:
+    """``()`` int32: how many windows of ``length`` consecutive stored rows exist (0 while
+    fewer than ``length`` rows are stored)."""
+    return jnp.maximum(buffer.size - length + 1, 0)
+
+
+def sequence_sample(
+    buffer: ReplayBuffer, key: Array, batch_size: int, length: int
+) -> tuple[Any, Array]:
+    """``batch_size`` windows of ``length`` consecutive steps of one environment each.
+
+    A window's start is drawn uniformly among the rows whose ``length``-long continuation lies
+    within the stored rows in time order (it never wraps past the write position, where the
+    newest row follows the oldest), and its environment uniformly among the ``E``.
+
+    Returns:
+        The windows, leaves ``(batch_size, length, …)`` (the environment axis dropped), and
+        ``(batch_size, 2) int32`` the ``(start row in time order, environment)`` of each. With
+        fewer than ``length`` rows stored every window starts at the oldest row (callers sample
+        only once enough are stored).
+    """
+    if length < 1 or length > buffer.capacity:
+        raise ValueError(
+            f"sequence_sample: length = {length} must be in [1, capacity = {buffer.capacity}]"
+        )
+    leaves = jax.tree_util.tree_leaves(buffer.data)
+    if not leaves or leaves[0].ndim < 2:
+        raise ValueError("sequence_sample: the buffer's leaves must be (capacity, E, …)")
+    num_envs = int(leaves[0].shape[1])
+    k_start, k_env = jax.random.split(key)
+    starts = jax.random.randint(
+        k_start, (batch_size,), 0, jnp.maximum(sequence_starts(buffer, length), 1), jnp.int32
+    )
+    envs = jax.random.randint(k_env, (batch_size,), 0, num_envs, jnp.int32)
+    capacity = buffer.capacity
+    oldest = jnp.where(buffer.size < capacity, 0, buffer.position)
+    rows = (oldest + starts[:, None] + jnp.arange(length, dtype=jnp.int32)[None, :]) % capacity
+    windows = jax.tree_util.tree_map(lambda d: d[rows, envs[:, None]], buffer.data)
+    return windows, jnp.stack([starts, envs], axis=-1)
