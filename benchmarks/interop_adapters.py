@@ -14,6 +14,9 @@ What it measures, per environment (``rover-v0:paper-fig4``, ``eos-v0:direct-3-he
   (``cold`` then ``second_process``), so a persistent cache shows as a faster second process.
 * ``warm_step_ms``: the median wall-clock time of ``adapter.step`` over ``--steps`` steps after
   a warm-up episode (the actions, valid for the current mask, are chosen outside the timer).
+* ``jax_vector``: the JAX-native vector view (256 copies, jitted ``step`` and on-device random
+  masked actions in a Python loop of 100 steps): agent-steps per second (absent before it
+  existed).
 * SuperSuit: ``pettingzoo_env_to_vec_env_v1`` then ``concat_vec_envs_v1(…, 4, num_cpus=0)``:
   ``build_and_first_reset_s`` (the four copies are cloudpickled by SuperSuit) and
   ``agent_steps_per_s`` (agent-steps over ``--vec-steps`` vector steps, auto-resets included).
@@ -126,6 +129,39 @@ def _supersuit(env_id: str, preset: str, copies: int, vec_steps: int) -> dict[st
     }
 
 
+def _jax_vector(env_id: str, preset: str, num_envs: int, steps: int) -> dict[str, Any]:
+    """The JAX-native vector view: jitted batched steps in a Python loop, random masked
+    actions sampled on the device; agent-steps per second after a warm-up."""
+    try:
+        from spacemarl.interop import make_vector_env
+    except ImportError:  # the adapter before the vector view existed
+        return {"available": False}
+    import jax
+
+    vec = make_vector_env(env_id, preset, num_envs=num_envs)
+    key = jax.random.PRNGKey(0)
+    states, ts = vec.reset(key)
+
+    def run(n: int, states: Any, ts: Any, key: Any) -> tuple[Any, Any, Any]:
+        for _ in range(n):
+            key, k_act, k_step = jax.random.split(key, 3)
+            actions = vec.sample_actions(k_act, ts.action_mask)
+            states, ts = vec.step(k_step, states, actions)
+        jax.block_until_ready(ts.obs)
+        return states, ts, key
+
+    states, ts, key = run(5, states, ts, key)  # compile and warm up
+    t0 = time.perf_counter()
+    run(steps, states, ts, key)
+    dt = time.perf_counter() - t0
+    return {
+        "available": True,
+        "num_envs": num_envs,
+        "steps": steps,
+        "agent_steps_per_s": steps * num_envs * vec.env.num_agents / dt,
+    }
+
+
 def _child(args: argparse.Namespace) -> None:
     env_id, preset = args.case.split(":")
     out: dict[str, Any]
@@ -133,6 +169,8 @@ def _child(args: argparse.Namespace) -> None:
         out = _cold(env_id, preset)
     elif args.part == "warm":
         out = _warm(env_id, preset, args.steps)
+    elif args.part == "jax_vector":
+        out = _jax_vector(env_id, preset, 256, 100)
     else:
         out = _supersuit(env_id, preset, args.copies, args.vec_steps)
     print(json.dumps(out))
@@ -197,6 +235,7 @@ def main() -> None:
                 "second_process": _run_child("cold", case, args, env),
                 **_run_child("warm", case, args, env),
                 "supersuit": _run_child("supersuit", case, args, env),
+                "jax_vector": _run_child("jax_vector", case, args, env),
             }
             results["cases"][case] = row
             print(case, json.dumps(row), flush=True)
