@@ -94,9 +94,14 @@ def train_spec_from_args(args: argparse.Namespace, base: Any | None = None) -> A
     cls, _ = _learner_options(algo)
     kept = base.config if base is not None and base.algo == algo else {}
     config = {**kept, **given_fields(args, cls, "config.")}
-    overrides = {**(base.overrides if base is not None else {}), **parse_settings(args.set)}
+    given = parse_settings(args.set)
     if args.reward is not None:
-        overrides["reward"] = args.reward
+        if "reward" in given and given["reward"] != args.reward:
+            raise ValueError(
+                f"--reward {args.reward} and --set reward={given['reward']} disagree; give one"
+            )
+        given["reward"] = args.reward
+    overrides = {**(base.overrides if base is not None else {}), **given}
     if base is None:
         return RunSpec(**run_fields, config=config, overrides=overrides)
     return base.replace(**run_fields, config=config, overrides=overrides)
@@ -115,26 +120,36 @@ def _print_evaluation(label: str, summary: dict[str, Any]) -> None:
 
 def _cmd_train(args: argparse.Namespace) -> int:
     from spacemarl.analysis.report import new_run_dir
-    from spacemarl.pipeline import load_policies, read_spec, save_policies, train
+    from spacemarl.pipeline import build, load_policies, read_spec, save_policies, train
     from spacemarl.pipeline.policies import check_policy_name
-    from spacemarl.storage import write_json_atomic
+    from spacemarl.storage import check_writable_dir, write_json_atomic
 
     if args.resume:
         run_dir = Path(args.resume)
         spec = train_spec_from_args(args, read_spec(run_dir))
+        check_writable_dir(run_dir, "--resume")
     else:
         spec = train_spec_from_args(args)
-        run_dir = new_run_dir(args.out, "")  # <out>/<timestamp>[-n]: never an earlier run's
+        check_writable_dir(args.out, "--out")
     name = check_policy_name(args.name or spec.algo)
+    build(spec)  # the environment and the learner refuse bad settings before a folder is made
+    if not args.resume:
+        run_dir = new_run_dir(args.out, "")  # <out>/<timestamp>[-n]: never an earlier run's
     print(f"run folder: {run_dir}", flush=True)
-    result = train(
-        spec,
-        run_dir,
-        progress=not args.no_progress,
-        resume=bool(args.resume),
-        checkpoint_every=args.checkpoint_every,
-        max_chunks=args.max_chunks,
-    )
+    try:
+        result = train(
+            spec,
+            run_dir,
+            progress=not args.no_progress,
+            resume=bool(args.resume),
+            checkpoint_every=args.checkpoint_every,
+            max_chunks=args.max_chunks,
+        )
+    except BaseException:
+        # a run refused before it wrote anything (e.g. the memory check) leaves no folder
+        if not args.resume and not any(run_dir.iterdir()):
+            run_dir.rmdir()
+        raise
     if result.done < spec.updates:
         print(
             f"stopped after {result.done} of {spec.updates} updates (--max-chunks); continue "
@@ -162,8 +177,14 @@ def _selected_policies(run_dir: Path, wanted: str | None) -> list[Path]:
 
 
 def _cmd_eval(args: argparse.Namespace) -> int:
+    from spacemarl.core.params import check_int
     from spacemarl.pipeline import load_policies
 
+    # the same ranges as RunSpec's eval_episodes / eval_seed, before anything is loaded
+    if args.episodes is not None:
+        check_int("eval", "--episodes", args.episodes, 1, 10**6)
+    if args.eval_seed is not None:
+        check_int("eval", "--eval-seed", args.eval_seed, 0, 2**31 - 1)
     protocol = {"episodes": args.episodes, "eval_seed": args.eval_seed}
     for path in _selected_policies(Path(args.run_dir), args.policy):
         loaded = load_policies(path)
@@ -231,7 +252,10 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         raise SystemExit(
             f"reproduce: unknown reproduction {args.name!r}; available: {sorted(REPRODUCTIONS)}"
         )
-    size = "quick" if args.quick else args.size
+    if args.quick and args.size not in (None, "quick"):
+        raise ValueError(f"reproduce: --quick and --size {args.size} disagree; give one")
+    size = "quick" if args.quick else args.size or "quick"
+    _check_workers(args.workers)
     from spacemarl.experiments.framework import Reproduction, run_reproduction
 
     entry = REPRODUCTIONS[args.name]
@@ -242,6 +266,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
             entry,
             size,
             args.out,
+            run_dir=args.resume,
             backend=args.backend,
             workers=args.workers,
             progress=not args.no_progress,
@@ -251,6 +276,8 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         print("\n".join(claims_markdown(done.claims)))
         return 0
     module = entry  # not yet on the framework: the module's own run()
+    if args.resume is not None:
+        raise ValueError(f"reproduce: {args.name} is not on the framework yet; no --resume")
     placement: dict[str, Any] = {}
     if args.backend != "inprocess" or args.workers is not None:
         import inspect
@@ -276,9 +303,16 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def _check_workers(workers: int | None) -> None:
+    """Refuse a bad ``--workers`` before any folder is made."""
+    if workers is not None and workers < 1:
+        raise ValueError(f"--workers {workers} is not allowed; expected an integer ≥ 1")
+
+
 def _cmd_study(args: argparse.Namespace) -> int:
     from spacemarl.experiments.study import run_study
 
+    _check_workers(args.workers)
     outcome = run_study(
         args.spec,
         size=args.size,
@@ -486,7 +520,7 @@ def build_parser(algo: str | None = None) -> argparse.ArgumentParser:
     p_rep.add_argument("name", help="reproduction name, e.g. rover-rewards")
     p_rep.add_argument(
         "--size",
-        default="quick",
+        default=None,
         choices=("smoke", "quick", "medium", "full"),
         help="run size (default: quick)",
     )
@@ -499,6 +533,13 @@ def build_parser(algo: str | None = None) -> argparse.ArgumentParser:
         help="where grid cells run: inprocess (default), pool or ray (reproductions on the runner)",
     )
     p_rep.add_argument("--workers", type=int, default=None, help="pool / Ray workers")
+    p_rep.add_argument(
+        "--resume",
+        default=None,
+        metavar="RUN_DIR",
+        help="continue the run folder RUN_DIR (same reproduction and size): its finished cells "
+        "are loaded, the rest run",
+    )
     p_rep.set_defaults(func=_cmd_reproduce)
 
     p_study = sub.add_parser(
@@ -562,7 +603,16 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(arguments)
     try:
         return int(args.func(args))
-    except (ValueError, KeyError, TypeError, FileNotFoundError, FileExistsError) as err:
+    except (
+        ValueError,
+        KeyError,
+        TypeError,
+        OverflowError,
+        FileNotFoundError,
+        FileExistsError,
+        MemoryError,
+        FloatingPointError,
+    ) as err:
         print(f"spacemarl {args.command}: error: {err}", file=sys.stderr)
         return 2
 

@@ -3,6 +3,18 @@
 Environments write ``reset_env`` and ``step_env`` only. Static (shape- or branch-determining)
 settings are constructor arguments; every numeric setting is a field of the environment's
 ``Params`` pytree, passed on every call so that a study can ``vmap`` over it.
+
+Actions are checked when ``step`` / ``step_once`` is traced: their shape must be
+``(num_agents, *action_spec.shape)`` and their dtype integer for ``Discrete`` /
+``MultiDiscrete`` spaces, floating for ``Box`` — a ``TypeError``/``ValueError`` naming the
+environment, free under ``jit`` (shapes and dtypes are static), so an ``(N, 3)`` action no longer
+drops a column and ``(1, 2)`` no longer broadcasts to every agent. Values are not checked on the
+default path (that would cost a device round trip): a NaN or infinite continuous action
+propagates into that agent's state (a rover's position becomes NaN for the rest of the episode);
+an out-of-range discrete index is whatever the environment makes of it. ``step(...,
+check_actions=True)`` also checks the values of every agent's action against its space
+(finite, inside the bounds, a valid index): directly when the actions are concrete, through a
+host callback under ``jit`` (the error then surfaces when the result is read).
 """
 
 from __future__ import annotations
@@ -13,8 +25,9 @@ from typing import Any, Generic, Protocol, TypeVar
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
-from spacemarl.core.spaces import Discrete, ObservationEntities, Space
+from spacemarl.core.spaces import Box, Discrete, MultiDiscrete, ObservationEntities, Space
 from spacemarl.core.types import TimeStep
 
 Array = jax.Array
@@ -114,6 +127,49 @@ class MultiAgentEnv(ABC, Generic[State, Params]):
         state, ts = self.reset_env(key, params)
         return state, self.complete(state, ts, params)
 
+    def check_action_shape(self, actions: Any, params: Params) -> None:
+        """Refuse actions of the wrong shape or dtype (static: free under ``jit``).
+
+        Raises:
+            ValueError: ``actions`` is not ``(num_agents, *action_spec.shape)``.
+            TypeError: a float for a discrete space or an integer/bool for a ``Box``.
+        """
+        space = self.action_spec(params)
+        want = (self.num_agents, *tuple(getattr(space, "shape", ())))
+        shape = tuple(np.shape(actions))
+        if shape != want:
+            raise ValueError(
+                f"{self.name}.step: actions have shape {shape}; expected {want} "
+                f"(num_agents × the action space {type(space).__name__}{tuple(want[1:])})"
+            )
+        dtype = jnp.result_type(actions)
+        if isinstance(space, Discrete | MultiDiscrete) and not jnp.issubdtype(dtype, jnp.integer):
+            raise TypeError(
+                f"{self.name}.step: actions have dtype {dtype}; the {type(space).__name__} "
+                "action space takes integer indices (e.g. int32)"
+            )
+        if isinstance(space, Box) and not jnp.issubdtype(dtype, jnp.floating):
+            raise TypeError(
+                f"{self.name}.step: actions have dtype {dtype}; the Box action space takes "
+                "floating-point values (e.g. float32)"
+            )
+
+    def check_action_values(self, actions: Any, params: Params) -> None:
+        """Raise ``ValueError`` naming the agent if any concrete action is outside its space
+        (non-finite, out of bounds, an invalid index)."""
+        space = self.action_spec(params)
+        values = np.asarray(actions)
+        for agent in range(self.num_agents):
+            space.validate(values[agent], f"{self.name}.step: action of agent {agent}")
+
+    def _checked_values(self, actions: Array, params: Params) -> Array:
+        """``actions``, their values checked now (concrete) or by a host callback (traced)."""
+        if not isinstance(actions, jax.core.Tracer):
+            self.check_action_values(actions, params)
+            return actions
+        jax.debug.callback(lambda a: self.check_action_values(a, params), actions)
+        return actions
+
     def step_once(
         self, key: Array, state: State, actions: Array, params: Params
     ) -> tuple[State, TimeStep]:
@@ -124,13 +180,20 @@ class MultiAgentEnv(ABC, Generic[State, Params]):
         ``early_truncation``) and cleared where the episode terminated. ``key`` is the key
         ``step_env`` receives; :meth:`step` calls this with the first half of its own key.
         """
+        self.check_action_shape(actions, params)
         next_state, ts = self.step_env(key, state, actions, params)
         truncated = (ts.truncated | (next_state.time >= self.max_steps)) & ~ts.terminated
         ts = dataclasses.replace(ts, truncated=truncated)
         return next_state, self.complete(next_state, ts, params)
 
     def step(
-        self, key: Array, state: State, actions: Array, params: Params
+        self,
+        key: Array,
+        state: State,
+        actions: Array,
+        params: Params,
+        *,
+        check_actions: bool = False,
     ) -> tuple[State, TimeStep]:
         """Advance one step and start a new episode when this one ends.
 
@@ -140,8 +203,11 @@ class MultiAgentEnv(ABC, Generic[State, Params]):
         Args:
             key: PRNG key for the transition and, if the episode ends, the reset.
             state: the current state.
-            actions: ``(num_agents, *action_spec.shape)``.
+            actions: ``(num_agents, *action_spec.shape)``: integer indices for discrete
+                spaces, floats for ``Box`` (shape and dtype checked at trace time).
             params: numeric parameters.
+            check_actions: also check every action's value against the action space (see
+                the module docstring); off by default, as it costs a host round trip.
 
         Returns:
             The next state (a fresh episode's if this one ended) and the time step, whose
@@ -150,6 +216,9 @@ class MultiAgentEnv(ABC, Generic[State, Params]):
             ``final_global_state``, ``reward``, ``terminated``, ``truncated`` and ``info``
             belong to the transition that ended the old one.
         """
+        if check_actions:
+            self.check_action_shape(actions, params)
+            actions = self._checked_values(actions, params)
         key_step, key_reset = jax.random.split(key)
         next_state, ts = self.step_once(key_step, state, actions, params)
         done = ts.done

@@ -144,14 +144,16 @@ def check_value(owner: str, name: str, value: Any, metadata: dict[str, Any]) -> 
     neg, pos = infinity_allowed(metadata)
     infinite = ((arr == -math.inf) & (not neg)) | ((arr == math.inf) & (not pos))
     if np.any(infinite):
+        shown_inf = value if arr.ndim == 0 else arr[infinite].tolist()[:5]
         raise ValueError(
-            f"{owner}.{name} = {value!r} is not finite; allowed {describe_range(metadata)} "
+            f"{owner}.{name} = {shown_inf!r} is not finite; allowed {describe_range(metadata)} "
             "(infinity only where the field declares it meaningful)"
         )
     huge = np.isfinite(arr) & (np.abs(arr) > FLOAT32_MAX)
     if np.any(huge):
+        shown_huge = value if arr.ndim == 0 else arr[huge].tolist()[:5]
         raise ValueError(
-            f"{owner}.{name} = {value!r} is beyond float32's range (±{FLOAT32_MAX:.3g}); "
+            f"{owner}.{name} = {shown_huge!r} is beyond float32's range (±{FLOAT32_MAX:.3g}); "
             f"allowed {describe_range(metadata)}"
         )
     bad = np.zeros(arr.shape, dtype=bool)

@@ -36,7 +36,7 @@ from spacemarl.analysis.provenance import provenance_markdown
 from spacemarl.analysis.report import figures_markdown
 from spacemarl.experiments.runs import begin_run
 from spacemarl.runner import Cell, load_result, run_grid
-from spacemarl.storage import to_jsonable, write_text_atomic
+from spacemarl.storage import check_writable_dir, read_json, to_jsonable, write_text_atomic
 
 S = TypeVar("S")
 CONFIG_FORMAT = "spacemarl.reproduction-config/1"
@@ -170,6 +170,16 @@ def run_reproduction(
             missing.
     """
     name = reproduction.name
+    # everything that can be refused is refused before a folder is made or written
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)):
+        raise ValueError(f"{name}: workers = {workers!r} is not allowed; expected an integer ≥ 1")
+    if workers is not None and workers < 1:
+        raise ValueError(f"{name}: workers = {workers!r} is not allowed; expected an integer ≥ 1")
+    if run_dir is not None and not (Path(run_dir) / "config.json").is_file():
+        raise FileNotFoundError(
+            f"{name}: run_dir {run_dir} holds no config.json; it is not a run folder to continue"
+        )
+    check_writable_dir(run_dir if run_dir is not None else out_root, f"{name}: output folder")
     size_value, folder, info = begin_run(
         name,
         reproduction.sizes,
@@ -184,7 +194,7 @@ def run_reproduction(
     config_path = folder / "config.json"
     earlier: list[Any] = []
     if config_path.exists():
-        stored = json.loads(config_path.read_text())
+        stored = read_json(config_path)
         if (stored.get("name"), stored.get("size"), stored.get("settings")) != (
             name,
             size,

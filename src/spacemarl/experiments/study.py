@@ -26,8 +26,10 @@ evaluated on the same fixed evaluation episodes, the policies saved under
 environment; by default the system objective ``objective`` where the environment reports one,
 else the return. The study writes ``<out>/<name>/<timestamp>/`` with ``config.json`` (spec,
 cells, provenance), ``results/`` (one JSON per cell from the runner, ``summary.csv``,
-``final_scores.csv``), ``figures/`` and ``report.md``; running it again with ``resume=`` that
-folder skips the finished cells.
+``final_scores.csv``), ``figures/`` and ``report.md``. Running it again with ``resume=`` that
+folder (``spacemarl study … --resume DIR``) loads the finished cells and runs the rest; a
+folder of another study, size or grid is refused before anything in it is written. Running the
+same command without ``--resume`` starts a new folder.
 
 Migrated from the CCEA-only spec (before the pipeline): ``generations`` is now ``updates``,
 ``population`` is ``config.population_size``, ``ccea: {...}`` is ``config: {...}``; the old
@@ -72,7 +74,7 @@ from spacemarl.pipeline.cell import spec_cell
 from spacemarl.pipeline.evaluate import RETURN, info_fields
 from spacemarl.pipeline.spec import RunSpec
 from spacemarl.runner import BACKENDS, Cell, run_grid
-from spacemarl.storage import write_text_atomic
+from spacemarl.storage import check_writable_dir, read_json, write_text_atomic
 
 SIZES: tuple[str, ...] = ("smoke", "quick", "medium", "full")
 CONFIG_PREFIX = "config."
@@ -483,24 +485,45 @@ def run_study(
     """
     if backend not in BACKENDS:
         raise ValueError(f"study: backend = {backend!r} is not allowed; expected {BACKENDS}")
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)):
+        raise ValueError(f"study: workers = {workers!r} is not allowed; expected an integer ≥ 1")
+    if workers is not None and workers < 1:
+        raise ValueError(f"study: workers = {workers!r} is not allowed; expected an integer ≥ 1")
     study = (spec if isinstance(spec, StudySpec) else load_spec(spec)).at_size(size)
     cells = study.cells()
+    cell_json = [cell.to_json() for cell, _ in cells]
+    earlier: list[Any] = []
+    # everything that can be refused is refused before a folder is made or a file rewritten
     if resume is not None:
         run_dir = Path(resume)
-        stored = run_dir / "config.json"
-        if not stored.is_file():
+        stored_path = run_dir / "config.json"
+        if not stored_path.is_file():
             raise FileNotFoundError(f"--resume {run_dir}: no config.json there")
-        if json.loads(stored.read_text()).get("name") != study.name:
-            raise ValueError(f"--resume {run_dir}: that folder belongs to another study")
+        stored = read_json(stored_path)
+        if stored.get("name") != study.name:
+            raise ValueError(
+                f"--resume {run_dir}: that folder belongs to study {stored.get('name')!r}, "
+                f"not {study.name!r}"
+            )
+        if stored.get("size") != size or stored.get("cells") != cell_json:
+            raise ValueError(
+                f"--resume {run_dir}: that folder holds study {study.name!r} at size "
+                f"{stored.get('size')!r} with other cells; continue it with the same spec and "
+                f"--size {stored.get('size') or '(none)'}, or start a fresh folder"
+            )
+        check_writable_dir(run_dir, "--resume")
+        earlier = [*stored.get("earlier_provenance", []), stored.get("provenance")]
     else:
+        check_writable_dir(out_root, "--out")
         run_dir = new_run_dir(out_root, study.name)
     info = provenance(command)
     config = {
         "name": study.name,
         "size": size,
         "spec": asdict(study),
-        "cells": [cell.to_json() for cell, _ in cells],
+        "cells": cell_json,
         "provenance": info,
+        "earlier_provenance": earlier,
     }
     write_text_atomic(run_dir / "config.json", json.dumps(config, indent=2))
     results = run_grid(

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from spacemarl.storage import write_text_atomic
+from spacemarl.storage import read_json, write_text_atomic
 
 _KEY = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.=+,-]*$")
 RESULT_FORMAT = "spacemarl.cell-result/1"
@@ -79,7 +79,15 @@ def load_result(out_dir: str | Path, cell: Cell) -> dict[str, Any] | None:
     path = result_path(out_dir, cell.key)
     if not path.exists():
         return None
-    stored = json.loads(path.read_text())
+    stored = read_json(path)
+    if not isinstance(stored, dict) or stored.get("format") != RESULT_FORMAT:
+        raise ValueError(f"{path}: not a {RESULT_FORMAT} file; delete it to rerun the cell")
+    missing = [k for k in ("cell", "result") if k not in stored]
+    if missing:
+        raise ValueError(
+            f"{path}: the result file lacks the key(s) {missing}; it is damaged — delete it to "
+            "rerun the cell"
+        )
     if stored.get("cell") != cell.to_json():
         raise ValueError(
             f"{path} holds a result of a different cell ({stored.get('cell')}); expected "

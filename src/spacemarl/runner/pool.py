@@ -6,7 +6,9 @@ thread each, the shared compilation cache) in place before they import JAX. Each
 one cell at a time and writes that cell's result file itself; the parent only collects what the
 worker sends back. The parent watches every worker's process: a worker that dies (SIGKILL, a
 segfault, the out-of-memory killer) loses only the cell it was running, which goes back to the
-front of the queue on a fresh worker, at most ``retries`` times.
+front of the queue on a fresh worker, at most ``retries`` times. Each worker in turn watches its
+parent: when the parent dies (SIGKILL included) the worker exits at once, also in the middle of
+a cell, so no orphan keeps computing beside a resumed run.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 import sys
+import threading
 import traceback
 from collections import deque
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -30,8 +33,32 @@ from spacemarl.runner.worker import run_cell_json, worker_environment
 OnDone = Callable[[Cell, dict[str, Any]], None]
 
 
-def _worker_main(conn: Connection, sys_path: list[str]) -> None:
+PARENT_GONE_EXIT = 75  # a worker's exit status when its parent died
+
+
+def _watch_parent(parent_pid: int) -> None:
+    """Exit this process as soon as the parent process ``parent_pid`` is gone.
+
+    A daemon thread waits on the parent's sentinel (ready when the parent ends, however it
+    ends), so a worker never outlives a killed parent, even while a cell computes. The pid
+    check covers a parent handle that could not be had.
+    """
+    parent = mp.parent_process()
+
+    def watch() -> None:
+        if parent is not None:
+            wait([parent.sentinel])
+        else:
+            while os.getppid() == parent_pid:
+                threading.Event().wait(0.5)
+        os._exit(PARENT_GONE_EXIT)  # no cleanup: the cell in flight is lost, as on SIGKILL
+
+    threading.Thread(target=watch, name="spacemarl-parent-watch", daemon=True).start()
+
+
+def _worker_main(conn: Connection, sys_path: list[str], parent_pid: int | None = None) -> None:
     """Body of one pool worker: run the cells the parent sends until it sends ``None``."""
+    _watch_parent(os.getppid() if parent_pid is None else parent_pid)
     while True:
         try:
             task = conn.recv()
@@ -74,7 +101,7 @@ def _start_worker(context: Any, env: Mapping[str, str]) -> _Worker:
     parent_end, child_end = context.Pipe(duplex=True)
     process = context.Process(
         target=_worker_main,
-        args=(child_end, list(sys.path)),
+        args=(child_end, list(sys.path), os.getpid()),
         name="spacemarl-pool-worker",
         daemon=True,
     )
