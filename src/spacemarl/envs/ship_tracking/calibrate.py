@@ -178,12 +178,18 @@ def main(argv: Sequence[str] | None = None) -> int:
             params, tilt_limit=result.tilt_limit, footprint_half_width=result.footprint_half_width
         )
         for preset in ("exp1", "exp2"):
-            env_p, _ = make_ship_tracking(preset)
-            line = ", ".join(
-                f"{name} {100 * mean_coverage(env_p, chosen, name, args.episodes, args.seed):.1f} %"
-                for name in ("random", "heuristic", "oracle")
-            )
-            print(f"{preset}: {line}")
+            for action_type in ("discrete", "continuous"):
+                for communication in (False, True):
+                    env_p, _ = make_ship_tracking(
+                        preset, action_type=action_type, communication=communication
+                    )
+                    scores = {
+                        name: mean_coverage(env_p, chosen, name, args.episodes, args.seed)
+                        for name in ("random", "heuristic", "oracle")
+                    }
+                    line = ", ".join(f"{n} {100 * v:.1f} %" for n, v in scores.items())
+                    comm = "communication" if communication else "no communication"
+                    print(f"{preset}, {action_type}, {comm}: {line}")
     return 0
 
 

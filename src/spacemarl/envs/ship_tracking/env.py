@@ -272,6 +272,7 @@ class ShipTrackingEnv(MultiAgentEnv[ShipTrackingState, ShipTrackingParams]):
         self._peers = self._peers.reshape(n, n - 1)
         self._jit_reset = jax.jit(self._reset_impl)
         self._jit_step = jax.jit(self._step_impl)
+        self._jit_global_state = jax.jit(self._global_state_impl)
 
     # -- parameters ------------------------------------------------------------------------
     def default_params(self) -> ShipTrackingParams:
@@ -617,6 +618,9 @@ class ShipTrackingEnv(MultiAgentEnv[ShipTrackingState, ShipTrackingParams]):
         """``(N, 6 + 8 + 6N) float32``: own (nadir, tilt / T, alive, sees), then the ship
         ``(x / W, y / H)``, its port ``(x / W, y / H)``, the report (known, x / W, y / H, age),
         and every satellite's (nadir, tilt / T, alive, sees)."""
+        return self._jit_global_state(state, params)
+
+    def _global_state_impl(self, state: ShipTrackingState, params: ShipTrackingParams) -> Array:
         size = jnp.asarray(self.size)
         nadir = self.nadirs(state.time, params).astype(jnp.float32) / size
         limit = params.tilt_limit
