@@ -38,7 +38,7 @@ def make_runs(root: Path) -> None:
     (repro / "config.json").write_text(json.dumps(config))
     claim: dict[str, Any] = {"statement": "D++ > D", "document": "IROS 2016", "estimate": 0.86}
     claim.update({"ci_low": 0.63, "ci_high": 1.08, "n_seeds": 2, "verdict": "holds"})
-    failing = {**claim, "statement": "D++ converges faster", "verdict": "fails"}
+    failing = {**claim, "statement": "D++ converges faster", "verdict": "does not hold"}
     claims = {"format": "spacemarl.claims/1", "claims": [claim, {**failing, "asserted": False}]}
     (repro / "claims.json").write_text(json.dumps(claims))
     (repro / "report.md").write_text(
@@ -91,9 +91,8 @@ def test_site_pages_and_content(tmp_path: Path, capsys: pytest.CaptureFixture[st
     assert 'href="rover-coupling--20261216-160559/index.html"' in index
     assert 'href="train--20261216-184202/index.html"' in index
     repro = (site / "rover-coupling--20261216-160559" / "index.html").read_text()
-    assert (
-        '<span class="holds">holds</span>' in repro and '<span class="fails">fails</span>' in repro
-    )
+    assert '<span class="holds">holds</span>' in repro
+    assert '<span class="does-not-hold">does not hold</span>' in repro
     assert "<table>" in repro and "<td>global</td>" in repro  # report.md's table rendered
     assert (site / "rover-coupling--20261216-160559" / "figures" / "learning_curves.png").is_file()
     assert 'src="episode.gif"' in repro

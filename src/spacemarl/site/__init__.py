@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from spacemarl.analysis.claims import VERDICTS
 from spacemarl.storage import read_json, write_text_atomic
 
 IMAGE_SUFFIXES: tuple[str, ...] = (".png", ".gif", ".jpg", ".jpeg", ".svg")
@@ -39,8 +40,8 @@ h1,h2{border-bottom:1px solid #ddd;padding-bottom:.2rem}
 table{border-collapse:collapse;margin:1rem 0;font-size:.9rem}
 th,td{border:1px solid #ccc;padding:.25rem .5rem;text-align:left;vertical-align:top}
 th{background:#f3f3f3}
-.holds{color:#1a7f37;font-weight:600}.fails{color:#b42318;font-weight:600}
-.inconclusive{color:#9a6700;font-weight:600}
+.holds{color:#1a7f37;font-weight:600}.does-not-hold{color:#b42318;font-weight:600}
+.uninformative,.not-run{color:#9a6700;font-weight:600}
 img{max-width:100%;border:1px solid #eee;margin:.5rem 0}
 pre{background:#f6f8fa;padding:.75rem;overflow:auto;font-size:.85rem}
 nav{margin-bottom:1rem}
@@ -151,7 +152,8 @@ def _copy_images(source: Path, dest: Path) -> list[str]:
 
 
 def _verdict(verdict: str) -> str:
-    cls = verdict if verdict in ("holds", "fails", "inconclusive") else ""
+    """A claim's verdict (analysis.claims: holds, does not hold, uninformative, not run)."""
+    cls = verdict.replace(" ", "-") if verdict in VERDICTS else ""
     return f'<span class="{cls}">{_e(verdict)}</span>'
 
 
