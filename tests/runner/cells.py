@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import signal
+import time
 import uuid
 from pathlib import Path
 from typing import Any
@@ -65,3 +66,10 @@ def environment(cell_dir: Path) -> dict[str, Any]:
         "JAX_COMPILATION_CACHE_DIR": os.environ.get("JAX_COMPILATION_CACHE_DIR", ""),
         "pid": os.getpid(),
     }
+
+
+def sleeps(cell_dir: Path, *, pid_file: str, seconds: float) -> dict[str, Any]:
+    """Write this worker's pid to ``pid_file``, then compute nothing for ``seconds``."""
+    Path(pid_file).write_text(str(os.getpid()))
+    time.sleep(seconds)
+    return {"slept": seconds}

@@ -196,3 +196,66 @@ def test_ray_retries_a_killed_worker_joins_a_cluster_and_matches_inprocess(
         assert ray.is_initialized()  # the cluster it joined is still up
     finally:
         ray.shutdown()
+
+
+PARENT_SCRIPT = """
+import sys
+sys.path.insert(0, {tests!r})
+from spacemarl.runner import Cell, run_grid
+cell = Cell("sleeper", "runner.cells:sleeps", {{"pid_file": {pid_file!r}, "seconds": 120}})
+run_grid([cell], {out!r}, backend="pool", workers=1, progress=False)
+"""
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    # a zombie (exited, not yet reaped by its new parent) counts as gone
+    status = Path(f"/proc/{pid}/status")
+    return not (status.exists() and "\nState:\tZ" in status.read_text())
+
+
+def test_pool_workers_exit_when_their_parent_is_killed(tmp_path: Path) -> None:
+    # issue 16 case 8: workers used to keep computing for a minute beside the resumed run
+    pid_file = tmp_path / "worker.pid"
+    script = PARENT_SCRIPT.format(tests=TESTS_DIR, pid_file=str(pid_file), out=str(tmp_path / "o"))
+    parent = subprocess.Popen([sys.executable, "-c", script])
+    try:
+        deadline = time.monotonic() + 120
+        while not pid_file.exists() or not pid_file.read_text():
+            assert parent.poll() is None, "the parent ended before its worker started the cell"
+            assert time.monotonic() < deadline, "the worker never started the cell"
+            time.sleep(0.05)
+        worker = int(pid_file.read_text())
+        assert worker != parent.pid and _alive(worker)
+        parent.kill()  # SIGKILL: no cleanup in the parent
+        parent.wait()
+        deadline = time.monotonic() + 10
+        while _alive(worker) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not _alive(worker), "the worker outlived its killed parent"
+    finally:
+        parent.kill()
+        parent.wait()
+        if pid_file.exists() and pid_file.read_text() and _alive(int(pid_file.read_text())):
+            os.kill(int(pid_file.read_text()), 9)
+    assert not result_path(tmp_path / "o", "sleeper").exists()
+
+
+def test_damaged_result_files_are_named(tmp_path: Path) -> None:
+    # issue 16 case 9: a results file with a missing key gave the bare message 'result'
+    cells = _grid(tmp_path / "calls", n=1)
+    run_grid(cells, tmp_path, progress=False)
+    path = result_path(tmp_path, cells[0].key)
+    stored = json.loads(path.read_text())
+    del stored["result"]
+    path.write_text(json.dumps(stored))
+    with pytest.raises(
+        ValueError, match=r"x=0.json: the result file lacks the key\(s\) \['result'\]"
+    ):
+        run_grid(cells, tmp_path, progress=False)
+    path.write_text('{"format": "spacemarl.cell-result/1", "cell": ')
+    with pytest.raises(ValueError, match=r"x=0.json: not a readable JSON file"):
+        run_grid(cells, tmp_path, progress=False)
