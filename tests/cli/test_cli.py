@@ -200,3 +200,84 @@ def test_reproduce_rejects_an_unknown_backend_before_running(
     assert main([*args, "--backend", "threads"]) == 2
     assert "backend = 'threads'" in capsys.readouterr().err
     assert not any(tmp_path.iterdir())
+
+
+# -- issue 16 cases 5 and 9, issue 14: clear errors before anything compiles -------------------
+def _error(capsys: pytest.CaptureFixture[str], argv: list[str]) -> str:
+    code = main(argv)
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert "Traceback" not in err
+    return err
+
+
+def test_output_folders_are_checked_before_anything_compiles(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    err = _error(capsys, ["train", "--algo", "a2c", *LEARNERS["a2c"], *RUN, "--out", str(afile)])
+    assert f"--out {afile} cannot be a folder" in err
+    err = _error(
+        capsys, ["train", "--algo", "a2c", *LEARNERS["a2c"], *RUN, "--out", str(afile / "runs")]
+    )
+    assert "is a file" in err
+    assert afile.read_text() == "x"
+
+
+def test_conflicting_options_are_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "runs"
+    argv = ["train", *CORRIDOR, *RUN, "--out", str(out)]
+    err = _error(capsys, [*argv, "--set", "reward=global", "--reward", "individual"])
+    assert "--reward individual and --set reward=global disagree" in err
+    err = _error(capsys, ["reproduce", "rover-rewards", "--quick", "--size", "smoke"])
+    assert "--quick and --size smoke disagree" in err
+    # a bad learner setting is refused before a run folder is made
+    _error(capsys, ["train", "--algo", "a2c", *ROVER, *RUN, "--out", str(out)])
+    assert not out.exists() or not list(out.iterdir())
+
+
+def test_rejected_workers_leave_no_folders(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "runs"
+    for argv in (
+        ["reproduce", "rover-rewards", "--size", "smoke", "--backend", "pool", "--workers", "0"],
+        ["study", "examples/studies/rover-comm-radius.yaml", "--size", "smoke", "--workers", "-1"],
+    ):
+        err = _error(capsys, [*argv, "--out", str(out)])
+        assert "is not allowed; expected an integer ≥ 1" in err
+    assert not out.exists()
+
+
+def test_out_of_range_integers_are_value_errors(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    err = _error(
+        capsys, ["train", "--algo", "a2c", *LEARNERS["a2c"], *RUN, "--eval-seed", str(2**63)]
+    )
+    assert f"RunSpec.eval_seed = {2**63} is out of range" in err
+    err = _error(capsys, ["eval", str(tmp_path), "--eval-seed", str(2**63)])
+    assert f"eval.--eval-seed = {2**63} is out of range" in err
+    err = _error(capsys, ["train", *ROVER, *RUN, "--ccea-eval-seed", str(2**63)])
+    assert "CCEAConfig.eval_seed" in err and "does not fit in a 32-bit integer" in err
+    err = _error(
+        capsys, ["train", "--algo", "a2c", *LEARNERS["a2c"], *RUN, "--learning-rate", "inf"]
+    )
+    assert "A2CConfig.learning_rate = inf is not finite" in err
+
+
+def test_help_prints_no_numeric_range_for_string_options(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    # issue 14: --env used to print "allowed: [-inf, inf]"
+    with pytest.raises(SystemExit):
+        main(["train", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    env_help = text.split("--env STR registered")[1].split("--")[0]
+    assert "allowed" not in env_help and "inf" not in env_help
+    activation = text.split("--activation STR hidden")[1].split("--")[0]
+    assert "allowed: one of ('sigmoid', 'tanh')" in activation
+    assert "allowed: [1, inf)" in text.split("--chunk INT updates")[1].split("--")[0]
