@@ -205,3 +205,25 @@ def test_example_studies_run_at_the_smoke_size(example: Path, tmp_path: Path) ->
         assert scores.shape == (2,) and np.isfinite(scores).all()
         assert np.asarray(result["curves"]["episodes"]["returns"]).shape[0] == 2
     assert (outcome.run_dir / "report.md").is_file()
+
+
+def test_resume_at_another_size_is_refused_before_anything_is_written(tmp_path: Path) -> None:
+    # issue 16 case 7: the refusal came after config.json had been rewritten
+    spec = load_spec(ROVER)
+    folder = tmp_path / "earlier"
+    folder.mkdir()
+    smoke = spec.at_size("smoke")
+    stored = {
+        "name": spec.name,
+        "size": "smoke",
+        "spec": {},
+        "cells": [cell.to_json() for cell, _ in smoke.cells()],
+        "provenance": {"command": ["earlier"]},
+    }
+    (folder / "config.json").write_text(json.dumps(stored))
+    before = {p.name: p.read_bytes() for p in folder.iterdir()}
+    with pytest.raises(ValueError, match=r"at size 'smoke' with other cells; continue it with"):
+        run_study(ROVER, size="quick", resume=folder, progress=False)
+    with pytest.raises(ValueError, match=r"belongs to study 'rover-comm-radius', not 'other'"):
+        run_study(parse_spec({**_spec(), "name": "other"}), resume=folder, progress=False)
+    assert {p.name: p.read_bytes() for p in folder.iterdir()} == before
