@@ -134,6 +134,8 @@ def maskable_vec_env(venv: Any) -> Any:
         def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
             if attr_name == "action_masks":
                 return [self.action_masks] * self.num_envs
+            if attr_name == "render_mode":  # SuperSuit's SB3 wrapper has no get_attr for it
+                return [getattr(self.venv, "render_mode", None)] * self.num_envs
             return list(self.venv.get_attr(attr_name, indices))
 
         def env_method(
