@@ -15,6 +15,7 @@ jitted evaluation exactly as the learners' own evaluation (CCEA's champion objec
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -73,6 +74,12 @@ def _episode_means(result: EvalResult) -> dict[str, Any]:
         "length": mean(result.lengths),
         "forbidden_actions": jnp.sum(result.forbidden_actions),
         "info": {name: mean(leaf) for name, leaf in info_fields(result.info).items()},
+        # per-agent fields (episodes, agents) also kept per agent: each satellite's captures
+        "info_per_agent": {
+            name: jnp.mean(jnp.asarray(leaf, jnp.float32), axis=0)
+            for name, leaf in info_fields(result.info).items()
+            if jnp.ndim(leaf) == 2 and jnp.shape(leaf)[1] == jnp.shape(result.returns)[-1]
+        },
     }
 
 
@@ -106,7 +113,9 @@ class Evaluation:
             ``return`` ``(S,)`` mean return over agents and episodes; ``return_per_agent``
             ``(S, num_agents)``; ``length`` ``(S,)`` mean episode length; ``forbidden_actions``
             ``(S,)`` total over the episodes; ``info`` ``{field: (S,)}`` each info field's mean
-            over episodes (and agents, for per-agent fields); ``deterministic``,
+            over episodes (and agents, for per-agent fields); ``info_per_agent``
+            ``{field: (S, num_agents)}`` the per-agent fields' means over episodes only;
+            ``deterministic``,
             ``eval_seed``, ``episodes``.
         """
         means = self.means
@@ -119,6 +128,7 @@ class Evaluation:
             "length": _floats(means["length"]),
             "forbidden_actions": np.asarray(means["forbidden_actions"]).astype(int).tolist(),
             "info": {name: _floats(v) for name, v in means["info"].items()},
+            "info_per_agent": {name: _floats(v) for name, v in means["info_per_agent"].items()},
         }
 
     def score(self, name: str) -> np.ndarray:
@@ -209,8 +219,27 @@ def evaluate_heuristic(
 
     The heuristic reads the true state and uses no key; its leaves have ``S = 1``.
     """
+    return evaluate_scripted(
+        env,
+        params,
+        lambda env, state, params, key: heuristic(env, state, params),
+        eval_seed=eval_seed,
+        episodes=episodes,
+    )
+
+
+def evaluate_scripted(
+    env: MultiAgentEnv[Any, Any],
+    params: Any,
+    policy: Callable[[Any, Any, Any, Array], Any],
+    *,
+    eval_seed: int,
+    episodes: int,
+) -> Evaluation:
+    """A scripted ``policy(env, state, params, key)`` that may draw (random actions) on the
+    same fixed episodes (one "seed"); its key comes from the episode's, like a learner's."""
     keys = evaluation_keys(eval_seed, episodes)
-    actor = stateless_actor(lambda state, ts, key: heuristic(env, state, params))
+    actor = stateless_actor(lambda state, ts, key: policy(env, state, params, key))
 
     def run(keys: Array) -> tuple[EvalResult, dict[str, Any]]:
         out = jax.vmap(lambda k: play_episode(env, params, actor, k))(keys)
