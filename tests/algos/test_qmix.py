@@ -5,7 +5,7 @@ reproducing the actor's hidden states, and the two-step game (QMIX optimal, VDN 
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
+from typing import Any, cast
 
 import jax
 import jax.numpy as jnp
@@ -17,15 +17,22 @@ from spacemarl.algos import algorithm_spec, make_algorithm
 from spacemarl.algos.check import check_algorithm
 from spacemarl.algos.common.evaluation import evaluate
 from spacemarl.algos.common.mixers import QMixer, vdn_mix
-from spacemarl.algos.common.recurrent import episode_starts
+from spacemarl.algos.common.recurrent import RecurrentTeamNetwork, episode_starts
 from spacemarl.algos.common.replay import (
     replay_add,
     replay_init,
     sequence_sample,
     sequence_starts,
 )
-from spacemarl.algos.qmix import QCarry, QMIXConfig, SequenceStep
+from spacemarl.algos.qmix import QMIX, QCarry, QMIXConfig, SequenceStep
 from spacemarl.core import make
+
+
+def build(name: str, env: Any, config: dict[str, Any] | None = None) -> QMIX:
+    """``make_algorithm`` typed as the QMIX / VDN learner."""
+    algo = make_algorithm(name, env, config)
+    assert isinstance(algo, QMIX)
+    return algo
 
 
 # -- mixers ----------------------------------------------------------------------------------------
@@ -33,9 +40,9 @@ def test_vdn_is_the_sum() -> None:
     q = jnp.asarray([[1.0, -2.0, 4.5], [0.25, 0.25, 0.5]])
     np.testing.assert_allclose(vdn_mix(q), [3.5, 1.0])
     env, _ = make("corridor-v0", "team")
-    algo = make_algorithm("vdn", env, {"agent_network": "mlp"})
+    algo = build("vdn", env, {"agent_network": "mlp"})
     assert algo.init_params(jax.random.PRNGKey(0))["mixer"] == {}
-    np.testing.assert_allclose(algo.mix({}, q[:, :2], jnp.zeros((2, 4))), [-1.0, 0.5])
+    np.testing.assert_allclose(algo.mix({}, q[:, :2], jnp.zeros((2, 4))), np.asarray([-1.0, 0.5]))
 
 
 def numpy_qmix(p: Any, q: np.ndarray, s: np.ndarray, n: int, e: int) -> np.ndarray:
@@ -62,14 +69,14 @@ def test_qmix_mixer_matches_numpy_and_is_monotone() -> None:
     s = jax.random.normal(key_s, (64, state_dim))
     for seed in range(4):
         params = mixer.init(jax.random.PRNGKey(seed), q[0], s[0])
-        got = mixer.apply(params, q, s)
+        got = cast(jax.Array, mixer.apply(params, q, s))
         want = numpy_qmix(params["params"], np.asarray(q), np.asarray(s), n, e)
         np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-5)
         grads = jax.vmap(jax.grad(lambda qi, si, p=params: mixer.apply(p, qi, si)))(q, s)
         assert grads.shape == (64, n)
         assert float(jnp.min(grads)) >= 0.0
         # monotone: raising any agent's utility never lowers Q_tot
-        raised = mixer.apply(params, q + jnp.eye(n)[seed % n], s)
+        raised = cast(jax.Array, mixer.apply(params, q + jnp.eye(n)[seed % n], s))
         assert bool(jnp.all(raised >= got - 1e-6))
     with pytest.raises(ValueError, match="QMixer: q"):
         mixer.apply(params, q[:, :2], s)
@@ -109,7 +116,7 @@ def one_window(**fields: Any) -> SequenceStep:
 def test_vdn_target_masks_the_reached_state_by_hand(double_q: bool) -> None:
     env, _ = make("corridor-v0", "team")
     cfg = {"agent_network": "mlp", "sequence_length": 1, "burn_in": 0, "gamma": 0.5}
-    algo = make_algorithm("vdn", env, {**cfg, "double_q": double_q})
+    algo = build("vdn", env, {**cfg, "double_q": double_q})
     online = {"agent": constant_agents(algo, [1.0, 5.0, 3.0]), "mixer": {}}
     target = {"agent": constant_agents(algo, [4.0, 9.0, 2.0]), "mixer": {}}
     # Q_tot = Q(a=0) + Q(a=1) = 1 + 5 = 6. Action 1 (value 9 in the target) is forbidden in the
@@ -145,10 +152,10 @@ def test_sequence_sampling_returns_consecutive_steps_of_one_environment() -> Non
     buffer = replay_add(buffer, rows(range(2, 7)))  # wraps: steps 2..6 remain, oldest at row 2
     assert int(buffer.size) == 5 and int(buffer.position) == 2
     assert int(sequence_starts(buffer, 3)) == 3
-    windows, where = sequence_sample(buffer, jax.random.PRNGKey(0), 300, 3)
-    windows, where = np.asarray(windows), np.asarray(where)
-    assert windows.shape == (300, 3)
-    times, envs = windows // 10, windows % 10
+    windows, where_ = sequence_sample(buffer, jax.random.PRNGKey(0), 300, 3)
+    values, where = np.asarray(windows), np.asarray(where_)
+    assert values.shape == (300, 3)
+    times, envs = values // 10, values % 10
     np.testing.assert_array_equal(np.diff(times, axis=1), np.ones((300, 2)))
     assert (envs == envs[:, :1]).all()
     assert set(times[:, 0].tolist()) == {2, 3, 4}
@@ -173,7 +180,9 @@ def test_replayed_gru_windows_rebuild_the_actors_hidden_states() -> None:
         "burn_in": 2,
         "total_updates": 4,
     }
-    algo = make_algorithm("qmix", env, cfg)
+    algo = build("qmix", env, cfg)
+    agents = algo.agents
+    assert isinstance(agents, RecurrentTeamNetwork)
     state, _ = jax.jit(lambda k: algo.run(algo.init(k, params), 4))(jax.random.PRNGKey(0))
     windows, _ = sequence_sample(state.buffer, jax.random.PRNGKey(1), 6, 12)
     w = jax.tree_util.tree_map(lambda x: jnp.swapaxes(x, 0, 1), windows)
@@ -183,7 +192,7 @@ def test_replayed_gru_windows_rebuild_the_actors_hidden_states() -> None:
     resets = episode_starts(w.done)
     h = hidden[0]
     for t in range(11):
-        h, _ = algo.agents.apply(state.params["agent"], h, x[t], resets[t])
+        h, _ = agents.apply(state.params["agent"], h, x[t], resets[t])
         expected = jnp.where(w.done[t][..., None, None], 0.0, h)  # the collector's reset
         np.testing.assert_allclose(hidden[t + 1], expected, rtol=1e-5, atol=1e-6)
     # the last action input is the previous step's action, −1 after an episode start
