@@ -112,3 +112,18 @@ def test_jax_vector_env_batched_equals_one_copy_at_a_time() -> None:
         vec.step(key, states, jnp.zeros((3,), jnp.int32))
     with pytest.raises(ValueError, match="num_envs must be an integer >= 1"):
         JaxVectorEnv(env, params, 0)
+
+
+def test_a_preset_that_fails_to_build_is_skipped_with_a_warning(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from spacemarl.core import registry
+
+    def factory(preset: str, **settings: Any) -> Any:
+        raise ValueError("broken on purpose")
+
+    entry = registry.EnvEntry("broken-v0", factory, ("bad",), "bad", "a preset that fails")
+    monkeypatch.setitem(registry._REGISTRY, "broken-v0", entry)
+    with pytest.warns(UserWarning, match=r"broken-v0:bad not registered \(broken on purpose\)"):
+        ids = register_gymnasium_envs()
+    assert ids == GYMNASIUM_IDS

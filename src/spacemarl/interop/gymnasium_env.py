@@ -15,6 +15,7 @@ go to :func:`make_gymnasium_env` (settings overrides, ``render_mode``, ``invalid
 from __future__ import annotations
 
 import re
+import warnings
 from typing import Any
 
 import gymnasium
@@ -132,7 +133,14 @@ def register_gymnasium_envs() -> list[str]:
     ids: list[str] = []
     for entry in registered():
         for preset in entry.presets:
-            env, _ = make(entry.env_id, preset)  # cheap: nothing is compiled
+            try:
+                env, _ = make(entry.env_id, preset)  # cheap: nothing is compiled
+            except (ValueError, TypeError, KeyError) as err:  # one broken preset: not the rest
+                warnings.warn(
+                    f"register_gymnasium_envs: {entry.env_id}:{preset} not registered ({err})",
+                    stacklevel=2,
+                )
+                continue
             if env.num_agents != 1:
                 continue
             gym_id = gymnasium_id(entry.env_id, preset)
