@@ -125,10 +125,10 @@ def check_value(owner: str, name: str, value: Any, metadata: dict[str, Any]) -> 
             )
         return
     low, high = metadata.get("low"), metadata.get("high")
-    if low is None and high is None:
-        return
-    if isinstance(value, bool):
-        return
+    if isinstance(value, bool | np.bool_) or (isinstance(value, np.ndarray) and value.dtype == bool):
+        return  # flags and masks have no range
+    if low is None and high is None and not _numeric_default(value):
+        return  # an undeclared-range field holding text (a name, a path)
     if isinstance(value, str | bytes) or (
         isinstance(value, np.ndarray) and not np.issubdtype(value.dtype, np.number)
     ):

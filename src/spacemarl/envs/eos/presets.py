@@ -6,6 +6,7 @@ import dataclasses
 import inspect
 from typing import Any
 
+from spacemarl.core.params import check_value
 from spacemarl.envs.eos.env import EOSEnv, EOSParams, derive_max_steps
 
 PRESETS: tuple[str, ...] = (
@@ -116,6 +117,9 @@ def make_eos(preset: str = "single", **overrides: Any) -> tuple[EOSEnv, EOSParam
             )
     factor: Any = param_kwargs.get("capture_cap_factor")
     number = isinstance(factor, int | float) and not isinstance(factor, bool)
+    if number:  # its declared range first: the time limit derived from it must be computable
+        declared = {f.name: f for f in dataclasses.fields(EOSParams)}["capture_cap_factor"]
+        check_value("EOSParams", "capture_cap_factor", factor, dict(declared.metadata))
     if env_kwargs.get("max_steps") is None and number and float(factor) > 0:
         probe = EOSEnv(**env_kwargs)
         env_kwargs["max_steps"] = derive_max_steps(
