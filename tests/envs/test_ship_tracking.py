@@ -311,7 +311,7 @@ def test_observation_by_hand():
 
 def test_global_state_rows_share_the_team_part():
     env, params = make_ship_tracking("exp2")
-    state, ts = jitted(env)[0](jax.random.PRNGKey(0), params)
+    _, ts = jitted(env)[0](jax.random.PRNGKey(0), params)
     rows = np.asarray(ts.global_state)
     assert rows.shape == (4, 6 + 8 + 6 * 4)
     assert np.all(rows[:, 6:] == rows[0, 6:])
@@ -360,15 +360,15 @@ def test_observation_noise_leaves_the_flags_exact():
 
 # -- parameters --------------------------------------------------------------------------------
 def test_bad_settings_name_the_field():
-    with pytest.raises(ValueError, match="ShipTrackingParams.tilt_limit"):
+    with pytest.raises(ValueError, match=r"ShipTrackingParams\.tilt_limit"):
         make("ship-tracking-v0", tilt_limit=-1.0)
-    with pytest.raises(ValueError, match="ShipTrackingParams.camera_dropout"):
+    with pytest.raises(ValueError, match=r"ShipTrackingParams\.camera_dropout"):
         make("ship-tracking-v0", camera_dropout=1.5)
     with pytest.raises(ValueError, match="track_start has shape"):
         make("ship-tracking-v0", track_start=np.zeros((3, 2), np.int32))
     with pytest.raises(ValueError, match="track_start x"):
         make("ship-tracking-v0", track_start=np.array([[18, 0]] * 4))
-    with pytest.raises(ValueError, match="ShipTrackingEnv.action_type"):
+    with pytest.raises(ValueError, match=r"ShipTrackingEnv\.action_type"):
         make("ship-tracking-v0", action_type="hybrid")
     with pytest.raises(ValueError, match="unknown setting 'tilt'"):
         make("ship-tracking-v0", tilt=1.0)
@@ -377,8 +377,8 @@ def test_bad_settings_name_the_field():
 
 
 def test_presets():
-    env1, p1 = make("ship-tracking-v0", "exp1")
-    env2, _ = make("ship-tracking-v0", "exp2")
+    env1, p1 = make_ship_tracking("exp1")
+    env2, _ = make_ship_tracking("exp2")
     assert (env1.ship_route, env2.ship_route) == ("shuttle", "random")
     assert env1.num_agents == 4 and env1.max_steps == 50 and env1.shuttle_ports == (1, 5)
     assert isinstance(p1, ShipTrackingParams)
@@ -416,12 +416,13 @@ def test_same_key_same_episode_and_batched_equals_unbatched():
     np.testing.assert_array_equal(batched, again)
     np.testing.assert_allclose(batched, one_by_one)
     # eager (op by op) == jit for the step
-    state, ts = env.reset(keys[0], params)
+    state, _ = env.reset(keys[0], params)
     actions = SCRIPTED_POLICIES["oracle"](env, state, params, keys[1])
     with jax.disable_jit():
         eager = env._step_impl(keys[2], state, actions, params)
     jitted_ = jax.jit(env._step_impl)(keys[2], state, actions, params)
-    for a, b in zip(jax.tree_util.tree_leaves(eager), jax.tree_util.tree_leaves(jitted_)):
+    leaves = zip(jax.tree_util.tree_leaves(eager), jax.tree_util.tree_leaves(jitted_), strict=True)
+    for a, b in leaves:
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), atol=1e-6)
 
 
@@ -455,6 +456,7 @@ def test_render_png_and_gif(tmp_path):
     env, params = make("ship-tracking-v0", "exp1", max_steps=4)
     states = scripted_episode(entry, env, params, "heuristic", jax.random.PRNGKey(0))
     assert len(states) == 5
+    assert entry.renderer is not None
     frame = entry.renderer(env, params, states)
     assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
     assert np.asarray(env.render(states[-1], params)).shape == frame.shape
@@ -463,4 +465,4 @@ def test_render_png_and_gif(tmp_path):
     from PIL import Image
 
     assert Image.open(png).size == (frame.shape[1], frame.shape[0])
-    assert Image.open(gif).n_frames == 5
+    assert getattr(Image.open(gif), "n_frames", 1) == 5

@@ -367,7 +367,7 @@ class ShipTrackingEnv(MultiAgentEnv[ShipTrackingState, ShipTrackingParams]):
         """``(2,) float32`` grid size ``(W, H)``."""
         return np.array([self.width, self.height], np.float32)
 
-    def nadirs(self, time: Array, params: ShipTrackingParams) -> Array:
+    def nadirs(self, time: Array | int, params: ShipTrackingParams) -> Array:
         """``(N, 2) int32`` nadir cells at step ``time``: ``start + velocity · time`` wrapped."""
         start = jnp.asarray(params.track_start, jnp.int32)
         velocity = jnp.asarray(params.track_velocity, jnp.int32)
