@@ -98,3 +98,106 @@ def test_sigkilled_train_resumes_bit_identical(algo: str, tmp_path: Path) -> Non
     )
     assert read_json(run_dir / "evaluation.json")["greedy"] == direct.summary()
     print(f"{algo}: killed after {killed_at} of {UPDATES} updates")
+
+
+# -- issue 16 case 4: a SIGKILLed reproduction or study resumes with no cell lost, duplicated
+# or changed ----------------------------------------------------------------------------------
+TIMING = ("train_seconds", "seconds")
+STUDY_YAML = """
+name: kill-study
+env: rover-v0
+preset: paper-fig4
+grid:
+  communication_radius: [3, 10, 40]
+overrides: {max_steps: 8, n_rovers: 2}
+algorithm: ccea
+config: {population_size: 4, eval_episodes: 1}
+seeds: 2
+updates: 4
+chunk: 1
+eval_episodes: 1
+"""
+
+
+def _kill_after_first_cell(command: list[str], results_glob: str, out: Path) -> Path:
+    """Start ``command``, SIGKILL it once its first cell's result is written, return the run
+    folder."""
+    log = out.parent / f"{out.name}.log"
+    with log.open("wb") as stderr:
+        process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=stderr)
+    deadline = time.monotonic() + 600
+    try:
+        while time.monotonic() < deadline and process.poll() is None:
+            if list(out.glob(results_glob)):
+                break
+            time.sleep(0.01)
+        assert process.poll() is None, f"it ended before it was killed: {log.read_text()[-2000:]}"
+        os.kill(process.pid, signal.SIGKILL)
+    finally:
+        process.kill()
+        process.wait()
+    assert process.returncode == -signal.SIGKILL
+    (result,) = list(out.glob(results_glob))[:1]
+    return result.parents[1]
+
+
+def _without_timing(result: dict) -> dict:
+    return {k: v for k, v in result.items() if k not in TIMING}
+
+
+def _check_resumed(run_dir: Path, before: dict[str, bytes], n_cells: int) -> dict:
+    files = sorted(p.name for p in (run_dir / "results").iterdir() if p.name.endswith(".json"))
+    cells = [f for f in files if f not in ("summary.csv", "final_scores.csv")]
+    assert len(cells) == n_cells, files  # none lost, none twice
+    assert not [p for p in (run_dir / "results").iterdir() if p.suffix == ".tmp"]
+    for name, data in before.items():  # finished before the kill: loaded, not rerun
+        assert (run_dir / "results" / name).read_bytes() == data
+    return {name: read_json(run_dir / "results" / name) for name in cells}
+
+
+def _same_as_a_fresh_run(stored: dict, tmp_path: Path) -> None:
+    """A cell that ran after the resume equals the same cell run alone in a fresh folder."""
+    from spacemarl.runner.grid import cell_from_json, execute_cell
+
+    cell = cell_from_json(stored["cell"])
+    fresh = execute_cell(tmp_path / "fresh", cell)
+    assert _without_timing(fresh) == _without_timing(stored["result"])
+
+
+def test_sigkilled_reproduce_smoke_resumes_every_cell(tmp_path: Path) -> None:
+    out = tmp_path / "runs"
+    command = _spacemarl("reproduce", "rover-coupling", "--size", "smoke", "--no-progress")
+    run_dir = _kill_after_first_cell([*command, "--out", str(out)], "*/*/results/*.json", out)
+    before = {p.name: p.read_bytes() for p in (run_dir / "results").glob("*.json")}
+    assert 1 <= len(before) < 3
+    resumed = subprocess.run(
+        [*command, "--resume", str(run_dir)], capture_output=True, text=True, timeout=600
+    )
+    assert resumed.returncode == 0, resumed.stderr[-3000:]
+    assert len(list((out / "rover-coupling").iterdir())) == 1  # the same folder, no new one
+    results = _check_resumed(run_dir, before, 3)
+    report = (run_dir / "report.md").read_text()
+    assert f"{3 - len(before)} run now" in report and f"{len(before)} finished earlier" in report
+    config = read_json(run_dir / "config.json")
+    assert len(config["earlier_provenance"]) == 1
+    later = sorted(set(results) - set(before))
+    _same_as_a_fresh_run(results[later[-1]], tmp_path)
+
+
+def test_sigkilled_study_resumes_every_cell(tmp_path: Path) -> None:
+    spec = tmp_path / "kill-study.yaml"
+    spec.write_text(STUDY_YAML)
+    out = tmp_path / "runs"
+    command = _spacemarl("study", str(spec), "--no-progress")
+    run_dir = _kill_after_first_cell([*command, "--out", str(out)], "*/*/results/*.json", out)
+    before = {p.name: p.read_bytes() for p in (run_dir / "results").glob("*.json")}
+    assert 1 <= len(before) < 3
+    resumed = subprocess.run(
+        [*command, "--resume", str(run_dir)], capture_output=True, text=True, timeout=600
+    )
+    assert resumed.returncode == 0, resumed.stderr[-3000:]
+    results = _check_resumed(run_dir, before, 3)
+    rows = (run_dir / "results" / "summary.csv").read_text().splitlines()
+    assert len(rows) == 1 + 3
+    later = sorted(set(results) - set(before))
+    _same_as_a_fresh_run(results[later[-1]], tmp_path)
