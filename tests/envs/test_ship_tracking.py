@@ -236,6 +236,83 @@ def test_continuous_tilt_moves_both_axes_and_clips():
     np.testing.assert_allclose(np.asarray(state.tilt), [[1.5, -2.0], [2.0, 0.6]], atol=1e-6)
 
 
+# -- a plain-NumPy reference of whole episodes ----------------------------------------------------
+def reference_episode(rows, shuttle, start, velocity, limit, half, actions):
+    """Exp. 1 from the equations, independent of the package: ports (red first, then row-major),
+    8-neighbour BFS from each port, the next hop the first move in the order +x, −x, +y, −y,
+    then diagonals at distance d − 1; tilt clipped per axis; footprints wrapped on the torus
+    (integer h: no rim draws). Returns the ship's cells, the sightings and the coverage."""
+    moves = [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)]
+    tilt_moves = np.array([[0, 0], [1, 0], [-1, 0], [0, 1], [0, -1]])
+    height, width = len(rows), len(rows[0])
+    sea = {(x, y) for y, r in enumerate(rows) for x, c in enumerate(r) if c != "#"}
+    ports = [(x, y) for y, r in enumerate(rows) for x, c in enumerate(r) if c == "R"]
+    ports += [(x, y) for y, r in enumerate(rows) for x, c in enumerate(r) if c == "P"]
+
+    def distances(goal):
+        dist, frontier = {goal: 0}, [goal]
+        while frontier:
+            nxt = []
+            for x, y in frontier:
+                for dx, dy in moves:
+                    cell = (x + dx, y + dy)
+                    if cell in sea and cell not in dist:
+                        dist[cell] = dist[(x, y)] + 1
+                        nxt.append(cell)
+            frontier = nxt
+        return dist
+
+    dist = [distances(p) for p in ports]
+    ship, target = ports[shuttle[0]], shuttle[1]
+    tilt = np.zeros((len(start), 2))
+    ships, sightings, covered = [], [], 0
+    for t in range(1, len(actions) + 1):
+        tilt = np.clip(tilt + tilt_moves[actions[t - 1]], -limit, limit)
+        if ship == ports[target]:
+            target = shuttle[0] if target == shuttle[1] else shuttle[1]
+        d = dist[target][ship]
+        if d > 0:
+            ship = next(
+                (ship[0] + dx, ship[1] + dy)
+                for dx, dy in moves
+                if dist[target].get((ship[0] + dx, ship[1] + dy), -1) == d - 1
+            )
+        nadir = (np.asarray(start) + np.asarray(velocity) * t) % (width, height)
+        offset = (np.asarray(ship) - nadir - tilt + (width / 2, height / 2)) % (width, height)
+        sees = np.all(np.abs(offset - (width / 2, height / 2)) <= half, axis=-1)
+        covered += bool(sees.any())
+        ships.append(ship[1] * width + ship[0])
+        sightings.append(sees)
+    return ships, np.array(sightings), covered / len(actions)
+
+
+@pytest.mark.parametrize("half", [1.0, 3.0])
+def test_episodes_agree_with_the_numpy_reference(half):
+    env, params = make_ship_tracking("exp1", footprint_half_width=half, tilt_limit=3.0)
+    reset, step = jitted(env)
+    rng = np.random.default_rng(int(half))
+    for episode in range(3):
+        actions = rng.integers(0, 5, (env.max_steps, 4))
+        state, _ = reset(jax.random.PRNGKey(episode), params)
+        ships, sightings = [], []
+        for t in range(env.max_steps):
+            state, ts = step(jax.random.PRNGKey(t), state, jnp.asarray(actions[t]), params)
+            ships.append(int(state.ship))
+            sightings.append(np.asarray(state.sees))
+        want = reference_episode(
+            DEFAULT_MAP,
+            env.shuttle_ports,
+            np.asarray(params.track_start),
+            np.asarray(params.track_velocity),
+            3.0,
+            half,
+            actions,
+        )
+        assert ships == want[0]
+        np.testing.assert_array_equal(np.array(sightings), want[1])
+        assert float(ts.info.coverage) == pytest.approx(want[2])
+
+
 # -- reward and coverage ---------------------------------------------------------------------
 def test_coverage_counts_once_when_two_satellites_see_the_ship():
     env = ShipTrackingEnv(map_layout=OPEN, num_agents=3)
