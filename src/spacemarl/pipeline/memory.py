@@ -108,11 +108,15 @@ class MemoryEstimate:
 
     def describe(self) -> str:
         """The figures in words, for messages."""
-        return (
+        text = (
             f"at least {format_bytes(self.total)} for {self.seeds} seed(s): the training state "
-            f"{format_bytes(self.state)} (held as a chunk's input beside its output), the "
-            f"largest array of a chunk {format_bytes(self.working)}, a chunk's metrics "
-            f"{format_bytes(self.metrics)}"
+            f"{format_bytes(self.state)} (held as a chunk's input beside its output)"
+        )
+        if self.working == 0 and self.metrics == 0:
+            return text + "; the chunk is not traced yet"
+        return (
+            f"{text}, the largest array of a chunk {format_bytes(self.working)}, a chunk's "
+            f"metrics {format_bytes(self.metrics)}"
         )
 
 
