@@ -125,7 +125,8 @@ def check_value(owner: str, name: str, value: Any, metadata: dict[str, Any]) -> 
             )
         return
     low, high = metadata.get("low"), metadata.get("high")
-    if isinstance(value, bool | np.bool_) or (isinstance(value, np.ndarray) and value.dtype == bool):
+    is_mask = isinstance(value, np.ndarray) and value.dtype == bool
+    if isinstance(value, bool | np.bool_) or is_mask:
         return  # flags and masks have no range
     if low is None and high is None and not _numeric_default(value):
         return  # an undeclared-range field holding text (a name, a path)
