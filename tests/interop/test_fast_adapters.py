@@ -49,7 +49,7 @@ def test_pack_unpack_round_trip() -> None:
 
 
 def test_one_host_transfer_per_step(monkeypatch: pytest.MonkeyPatch) -> None:
-    adapter = make_parallel_env("eos-v0", "direct-3-heterogeneous", **SMALL_EOS)
+    adapter = make_parallel_env("corridor-v0", "team")  # discrete actions, masks, metrics
     _, infos = adapter.reset(seed=0)
     calls: list[Any] = []
     real = jax.device_get
@@ -70,15 +70,16 @@ def test_unpacked_step_equals_the_jax_step() -> None:
     adapter = make_parallel_env("eos-v0", "direct-3-heterogeneous", **SMALL_EOS)
     env, params = adapter.env, adapter.params
     obs, infos = adapter.reset(seed=5)
+    reset, step_once = jax.jit(env.reset), jax.jit(env.step_once)  # the reference, compiled
     key = jax.random.PRNGKey(5)
     key, k = jax.random.split(key)
-    state, ts = env.reset(k, params)
+    state, ts = reset(k, params)
     for _ in range(4):
         actions = {a: int(np.flatnonzero(infos[a]["action_mask"])[0]) for a in adapter.agents}
         obs, rew, _, _, infos = adapter.step(actions)
         key, k = jax.random.split(key)
         team = jnp.asarray([actions[a] for a in adapter.possible_agents], jnp.int32)
-        state, ts = env.step_once(k, state, team, params)
+        state, ts = step_once(k, state, team, params)
         np.testing.assert_array_equal(np.stack([obs[a] for a in adapter.possible_agents]), ts.obs)
         assert [rew[a] for a in adapter.possible_agents] == np.asarray(ts.reward).tolist()
         np.testing.assert_array_equal(infos["eos_0"]["captured"], np.asarray(ts.info.captured))

@@ -87,16 +87,17 @@ def test_gymnasium_view_needs_one_agent() -> None:
 
 
 def test_jax_vector_env_batched_equals_one_copy_at_a_time() -> None:
-    vec = make_vector_env("eos-v0", "direct-3-heterogeneous", num_envs=3, **SMALL["eos-v0"])
+    # the masked bandit: discrete masked actions, and every step ends an episode (auto-reset)
+    vec = make_vector_env("bandit-v0", "masked", num_envs=3)
     env, params = vec.env, vec.params
     one_step = jax.jit(env.step)
     key = jax.random.PRNGKey(0)
     states, ts = vec.reset(key)
-    assert ts.obs.shape == (3, 3, *vec.observation_spec.shape)
-    for t in range(30):  # past the 24-step limit: auto-resets included
+    assert ts.obs.shape == (3, 2, *vec.observation_spec.shape)
+    for t in range(4):
         k_act, k_step = jax.random.split(jax.random.PRNGKey(100 + t))
         actions = vec.sample_actions(k_act, ts.action_mask)
-        assert actions.shape == (3, 3)
+        assert actions.shape == (3, 2)
         picked = jnp.take_along_axis(ts.action_mask, actions[..., None], axis=-1)
         assert bool(jnp.all(picked)), "sampled actions stay within the masks"
         new_states, new_ts = vec.step(k_step, states, actions)
@@ -106,9 +107,9 @@ def test_jax_vector_env_batched_equals_one_copy_at_a_time() -> None:
             _, one_ts = one_step(step_keys[i], one_state, actions[i], params)
             np.testing.assert_allclose(new_ts.obs[i], one_ts.obs, rtol=1e-6, atol=1e-6)
             np.testing.assert_allclose(new_ts.reward[i], one_ts.reward, rtol=1e-6, atol=1e-6)
-            assert bool(new_ts.truncated[i]) == bool(one_ts.truncated)
+            assert bool(new_ts.terminated[i]) == bool(one_ts.terminated)
         states, ts = new_states, new_ts
-    with pytest.raises(ValueError, match=r"actions have shape \(3,\), want \(3, 3\)"):
+    with pytest.raises(ValueError, match=r"actions have shape \(3,\), want \(3, 2\)"):
         vec.step(key, states, jnp.zeros((3,), jnp.int32))
     with pytest.raises(ValueError, match="num_envs must be an integer >= 1"):
         JaxVectorEnv(env, params, 0)
