@@ -70,9 +70,20 @@ class Wrapper(MultiAgentEnv[Any, Any]):
         """Reset the wrapped environment and transform the result."""
         return self.wrap_reset(key, self.env.reset(key, params), params)
 
-    def step(self, key: Array, state: Any, actions: Array, params: Any) -> tuple[Any, TimeStep]:
-        """Step the wrapped environment (which auto-resets) and transform the result."""
-        inner = self.env.step(key, self.unwrap_state(state), actions, params)
+    def step(
+        self,
+        key: Array,
+        state: Any,
+        actions: Array,
+        params: Any,
+        *,
+        check_actions: bool = False,
+    ) -> tuple[Any, TimeStep]:
+        """Step the wrapped environment (which auto-resets, and checks the actions as its own
+        ``step`` does) and transform the result."""
+        inner = self.env.step(
+            key, self.unwrap_state(state), actions, params, check_actions=check_actions
+        )
         return self.wrap_step(state, inner, params)
 
     def observation_spec(self, params: Any) -> Space:
