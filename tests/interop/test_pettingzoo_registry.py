@@ -56,8 +56,8 @@ ALLOWED_WARNINGS = (
     r".*render_mode='human'.*",
 )
 # settings under which no episode can end by termination within max_cycles_test's 4 cycles:
-# the corridor's goal is then more than 4 moves away
-MAX_CYCLES_SETTINGS: dict[str, dict[str, Any]] = {"corridor-v0": {"length": 6}}
+# the corridor's goal (its last cell) is then 9 cells away, more than 4 dashes of 2 cells
+MAX_CYCLES_SETTINGS: dict[str, dict[str, Any]] = {"corridor-v0": {"length": 2 * MAX_CYCLES + 2}}
 
 
 def _adapter(env_id: str, **options: Any) -> SpacemarlParallelEnv:
