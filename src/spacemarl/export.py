@@ -20,7 +20,8 @@ a training run (``spec.json`` + ``metrics.json``, optionally ``evaluation.json``
   so far) or, for learners that do not count them, the update number. Step metrics are the
   training curves: ``episode_return`` (mean over agents), ``episode_length`` and every episode
   info field; ``elapsed_time`` is 0 (the curves carry no clock). ``absolute_metrics`` are the
-  seed's greedy evaluation (``evaluation.json``), where there is one: ``episode_return``,
+  seed's greedy evaluation (``evaluation.json``; a reproduction cell's
+  ``results/<cell>.json``), where there is one: ``episode_return``,
   ``episode_length`` and every info field. Every value is a one-element list, as marl-eval's
   own ``JsonLogger`` writes it.
 * ``csv``: one row per value: ``run,env_id,task,algorithm,seed,point,update,step_count,
@@ -97,6 +98,21 @@ def _default_preset(env_id: str) -> str:
         return "default"
 
 
+def _stored_evaluation(folder: Path) -> dict[str, Any]:
+    """The greedy evaluation of a run: its ``evaluation.json`` (``spacemarl train``), else,
+    for a reproduction's cell ``<root>/cells/<name>``, ``<root>/results/<name>.json``
+    (``spacemarl.cell-result/1``: ``result.evaluation``); ``{}`` where there is none."""
+    if (folder / "evaluation.json").is_file():
+        return dict(read_json(folder / "evaluation.json").get("greedy", {}))
+    cell_result = folder.parent.parent / "results" / f"{folder.name}.json"
+    if folder.parent.name == "cells" and cell_result.is_file():
+        stored = read_json(cell_result)
+        if stored.get("format") == "spacemarl.cell-result/1":
+            result = stored.get("result") or {}
+            return dict(result.get("evaluation") or {})
+    return {}
+
+
 def read_run(folder: str | Path, algorithm: str | None = None) -> RunRecord:
     """Read one run folder (``spec.json`` and ``metrics.json``; ``evaluation.json`` if there).
 
@@ -134,15 +150,14 @@ def read_run(folder: str | Path, algorithm: str | None = None) -> RunRecord:
         step_count = np.rint(np.asarray(learner["env_steps"], dtype=np.float64)).astype(np.int64)
     else:
         step_count = np.broadcast_to(updates, (seeds, updates.size)).copy()
+    greedy = _stored_evaluation(folder)
     evaluation: dict[str, np.ndarray] = {}
-    if (folder / "evaluation.json").is_file():
-        greedy = read_json(folder / "evaluation.json").get("greedy", {})
-        if "return" in greedy:
-            evaluation["episode_return"] = np.asarray(greedy["return"], dtype=np.float64)
-        if "length" in greedy:
-            evaluation["episode_length"] = np.asarray(greedy["length"], dtype=np.float64)
-        for name, values in greedy.get("info", {}).items():
-            evaluation[name] = np.asarray(values, dtype=np.float64)
+    if "return" in greedy:
+        evaluation["episode_return"] = np.asarray(greedy["return"], dtype=np.float64)
+    if "length" in greedy:
+        evaluation["episode_length"] = np.asarray(greedy["length"], dtype=np.float64)
+    for name, values in greedy.get("info", {}).items():
+        evaluation[name] = np.asarray(values, dtype=np.float64)
     env_id = str(run_spec["env_id"])
     preset = run_spec.get("preset")
     return RunRecord(

@@ -115,11 +115,21 @@ def test_step_count_falls_back_to_updates_without_env_steps(tmp_path: Path) -> N
 
 def test_cells_of_a_reproduction_file_under_their_names(tmp_path: Path) -> None:
     root = tmp_path / "repro"
-    write_run(root / "cells" / "global", algo="ccea")
+    write_run(root / "cells" / "global", algo="ccea", evaluation=False)
     write_run(root / "cells" / "difference", algo="ccea")
+    # a reproduction keeps each cell's evaluation in results/<cell>.json
+    evaluation = {"return": [0.5, 0.25], "length": [30.0, 30.0], "info": {"objective": [1.5, 2.0]}}
+    (root / "results").mkdir()
+    stored = {"format": "spacemarl.cell-result/1", "cell": {}, "result": {"evaluation": evaluation}}
+    (root / "results" / "global.json").write_text(json.dumps(stored))
     data = to_marl_eval(find_runs(root))
     check_marl_eval_schema(data)
     assert sorted(data["corridor-v0"]["default"]) == ["difference", "global"]
+    assert data["corridor-v0"]["default"]["global"]["seed_1"]["absolute_metrics"] == {
+        "episode_return": [0.25],
+        "episode_length": [30.0],
+        "objective": [2.0],
+    }
     with pytest.raises(FileNotFoundError, match="neither a run folder"):
         find_runs(tmp_path)
 
