@@ -21,6 +21,7 @@ MODULES: dict[str, str] = {
     "rover-alignment": "spacemarl.experiments.rover_alignment",
     "rover-coupling": "spacemarl.experiments.rover_coupling",
     "eos": "spacemarl.experiments.eos",
+    "ship-tracking": "spacemarl.experiments.ship_tracking",
 }
 
 
