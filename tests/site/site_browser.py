@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import base64
 import contextlib
+import fcntl
 import json
 import os
 import shutil
@@ -59,20 +60,28 @@ class Browser:
 
     def __init__(self, binary: str) -> None:
         self._profile = tempfile.mkdtemp(prefix="spacemarl-chromium-")
-        to_chrome_r, self._to_chrome = os.pipe()
-        self._from_chrome, from_chrome_w = os.pipe()
-        os.set_inheritable(to_chrome_r, True)
-        os.set_inheritable(from_chrome_w, True)
+        read_end, self._to_chrome = os.pipe()
+        self._from_chrome, write_end = os.pipe()
+        # the child's ends above fd 9, so putting them on 3 and 4 clobbers neither
+        to_chrome_r = fcntl.fcntl(read_end, fcntl.F_DUPFD_CLOEXEC, 10)
+        from_chrome_w = fcntl.fcntl(write_end, fcntl.F_DUPFD_CLOEXEC, 10)
+        os.close(read_end)
+        os.close(write_end)
 
-        def wire() -> None:  # Chromium reads fd 3 and writes fd 4
-            read_end, write_end = os.dup(to_chrome_r), os.dup(from_chrome_w)  # off 3 and 4 first
-            os.dup2(read_end, 3)
-            os.dup2(write_end, 4)
-
+        # bash puts the pipe ends on fds 3 and 4 and execs Chromium: no preexec_fn, so
+        # no fork of this (multithreaded, JAX) process runs Python code in the child
+        script = f'exec "$0" "$@" 3<&{to_chrome_r} 4>&{from_chrome_w}'
         self._proc = subprocess.Popen(
-            [binary, *CHROMIUM_FLAGS, f"--user-data-dir={self._profile}", "about:blank"],
-            preexec_fn=wire,
-            pass_fds=(3, 4),  # kept open in the child after wire() (which runs first)
+            [
+                "/bin/bash",  # dash takes one-digit fds only
+                "-c",
+                script,
+                binary,
+                *CHROMIUM_FLAGS,
+                f"--user-data-dir={self._profile}",
+                "about:blank",
+            ],
+            pass_fds=(to_chrome_r, from_chrome_w),
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
         )
