@@ -32,7 +32,9 @@ def test_registered_and_cells_pair_seeds_and_episodes() -> None:
     # smoke: exp. 1 without communication, every method once
     assert len(learned) == len(names) and len(scripted) == 3
     quick = st.grid(st.SIZES["quick"])
-    assert len(quick) == 2 * 2 * len(names) + 2 * 3
+    # random and oracle once per experiment, the heuristic per experiment × channel
+    assert len(quick) == 2 * 2 * len(names) + 2 * (2 + 2)
+    assert {c.key for c in scripted} == {"exp1-random", "exp1-oracle", "exp1-comm-off-heuristic"}
     assert len({c.key for c in cells}) == len(cells)
     for cell in learned:
         spec = RunSpec.from_json(cell.kwargs["spec"])
@@ -63,9 +65,12 @@ def made_up(size: st.Size) -> dict[str, dict[str, Any]]:
             for a in st.learners(size):
                 values = per_seed[a]
                 results[st.learned_key(e, c, a)] = {"evaluation": {"info": {"coverage": values}}}
-        episodes = {"random": [0.4, 0.6, 0.5, 0.5], "heuristic": [0.7] * 4, "oracle": [1.0] * 4}
+        episodes = {"random": [0.4, 0.6, 0.5, 0.5], "oracle": [1.0] * 4}
         for p, values in episodes.items():
             results[st.scripted_key(e, p)] = {"coverage_per_episode": values}
+        for c in size.communication:
+            heuristic = [0.8 if c else 0.7] * 4
+            results[st.scripted_key(e, "heuristic", c)] = {"coverage_per_episode": heuristic}
     return results
 
 
@@ -114,14 +119,17 @@ def test_claims_on_made_up_results(tmp_path: Path) -> None:
     assert len(analysis.figures) == 4 and all(p.exists() for p in analysis.figures.values())
     table = "\n".join(analysis.sections[1].lines)
     assert "0.750 [0.700, 0.800]" in table and "0.635" in table
+    assert "| exp1 | on | heuristic | 0.800 [0.800, 0.800] |" in table
 
 
 def test_scripted_cell_is_the_environments_policy_on_the_fixed_episodes(tmp_path: Path) -> None:
     oracle = st.scripted_cell(tmp_path, "exp1", "oracle", st.EVAL_SEED, 8)
     random = st.scripted_cell(tmp_path, "exp1", "random", st.EVAL_SEED, 8)
     again = st.scripted_cell(tmp_path, "exp1", "random", st.EVAL_SEED, 8)
+    heard = st.scripted_cell(tmp_path, "exp1", "heuristic", st.EVAL_SEED, 8, communication=True)
     assert random == again  # the random policy's keys come from the fixed episodes
-    for result in (oracle, random):
+    assert heard["communication"] and not random["communication"]
+    for result in (oracle, random, heard):
         per_episode = np.asarray(result["coverage_per_episode"])
         assert per_episode.shape == (8,) and np.all((per_episode >= 0) & (per_episode <= 1))
         # the per-episode coverages average to the summary's coverage; 50 steps: k / 50

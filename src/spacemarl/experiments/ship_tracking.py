@@ -55,6 +55,9 @@ ENV_ID = "ship-tracking-v0"
 EXPERIMENTS: tuple[str, ...] = ("exp1", "exp2")
 COMMUNICATION: tuple[bool, ...] = (False, True)
 SCRIPTED: tuple[str, ...] = ("random", "heuristic", "oracle")
+# the heuristic reads the communication channel's last reported position when it is on; random
+# tilting and the oracle (the true ship position) do not depend on it: one cell per experiment
+CHANNEL_FREE: tuple[str, ...] = ("random", "oracle")
 OFF_POLICY: tuple[str, ...] = ("maddpg", "matd3")
 ON_POLICY: tuple[str, ...] = ("mappo",)
 COVERAGE = "coverage"  # the environment's episode info: share of steps the ship was seen
@@ -192,9 +195,21 @@ def learned_key(experiment: str, communication: bool, algo: str) -> str:
     return f"{experiment}-comm-{comm_label(communication)}-{algo}"
 
 
-def scripted_key(experiment: str, policy: str) -> str:
-    """File-safe key of a scripted cell, e.g. ``exp1-random``."""
-    return f"{experiment}-{policy}"
+def scripted_key(experiment: str, policy: str, communication: bool | None = None) -> str:
+    """File-safe key of a scripted cell: ``exp1-random`` (channel-free policies) or
+    ``exp1-comm-on-heuristic``."""
+    if communication is None:
+        return f"{experiment}-{policy}"
+    return f"{experiment}-comm-{comm_label(communication)}-{policy}"
+
+
+def scripted_settings(size: Size) -> list[tuple[str, str, bool | None]]:
+    """``(experiment, policy, communication)`` of every scripted cell (None: channel-free)."""
+    out: list[tuple[str, str, bool | None]] = []
+    for e in size.experiments:
+        out += [(e, p, None) for p in CHANNEL_FREE]
+        out += [(e, "heuristic", c) for c in size.communication]
+    return out
 
 
 def team_steps(size: Size) -> int:
@@ -255,25 +270,31 @@ def grid(size: Size) -> list[Cell]:
     ]
     cells += [
         Cell(
-            scripted_key(e, policy),
+            scripted_key(e, policy, c),
             SCRIPTED_CELL,
             {
                 "preset": e,
                 "policy": policy,
                 "eval_seed": EVAL_SEED,
                 "episodes": size.eval_episodes,
+                "communication": bool(c),
             },
         )
-        for e in size.experiments
-        for policy in SCRIPTED
+        for e, policy, c in scripted_settings(size)
     ]
     return cells
 
 
 def scripted_cell(
-    cell_dir: Path, preset: str, policy: str, eval_seed: int, episodes: int
+    cell_dir: Path,
+    preset: str,
+    policy: str,
+    eval_seed: int,
+    episodes: int,
+    communication: bool = False,
 ) -> dict[str, Any]:
-    """Evaluate a scripted policy (``random``, ``heuristic``, ``oracle``) on the fixed episodes.
+    """Evaluate a scripted policy (``random``, ``heuristic``, ``oracle``) on the fixed episodes
+    of ``preset`` with the communication channel on or off.
 
     Returns:
         ``{"format", "policy", "preset", "evaluation": Evaluation.summary() (one "seed"),
@@ -282,7 +303,7 @@ def scripted_cell(
     del cell_dir  # nothing to save: the policy is the environment's
     if policy not in SCRIPTED_POLICIES:
         raise ValueError(f"ship-tracking: unknown policy {policy!r}; expected {SCRIPTED}")
-    env, params = make(ENV_ID, preset)
+    env, params = make(ENV_ID, preset, communication=communication)
     evaluation = evaluate_scripted(
         env, params, SCRIPTED_POLICIES[policy], eval_seed=eval_seed, episodes=episodes
     )
@@ -291,6 +312,7 @@ def scripted_cell(
         "format": SCRIPTED_FORMAT,
         "policy": policy,
         "preset": preset,
+        "communication": communication,
         "evaluation": evaluation.summary(),
         "coverage_per_episode": coverage.tolist(),
     }
@@ -476,15 +498,19 @@ def analyse(results: ResultsByKey, size: Size, run_dir: Path) -> Analysis:
     csv_rows: list[list[Any]] = []
     figures: dict[str, Path] = {}
     for experiment in size.experiments:
-        scripted = {p: episode_coverage(results[scripted_key(experiment, p)]) for p in SCRIPTED}
+        scripted = {p: episode_coverage(results[scripted_key(experiment, p)]) for p in CHANNEL_FREE}
         oracle_mean = float(np.mean(scripted["oracle"]))
         claims += _random_claims(experiment, scripted["random"])
-        for policy in SCRIPTED:
+        for policy in CHANNEL_FREE:
             level = scripted_level(scripted[policy])
             document = DOCUMENT_RANDOM[experiment] if policy == "random" else None
             rows.append(_row(experiment, "any", policy, level, oracle_mean, document))
             csv_rows.append(_csv(experiment, "any", policy, level, oracle_mean))
         for comm in size.communication:
+            heuristic = episode_coverage(results[scripted_key(experiment, "heuristic", comm)])
+            level = scripted_level(heuristic)
+            rows.append(_row(experiment, comm_label(comm), "heuristic", level, oracle_mean, None))
+            csv_rows.append(_csv(experiment, comm_label(comm), "heuristic", level, oracle_mean))
             learned = {
                 a: learned_coverage(results[learned_key(experiment, comm, a)]) for a in names
             }
@@ -494,7 +520,7 @@ def analyse(results: ResultsByKey, size: Size, run_dir: Path) -> Analysis:
                 document = DOCUMENT_MADDPG[experiment] if algo == "maddpg" else None
                 rows.append(_row(experiment, comm_label(comm), algo, level, oracle_mean, document))
                 csv_rows.append(_csv(experiment, comm_label(comm), algo, level, oracle_mean))
-            bars = {**learned, **{p: scripted[p] for p in SCRIPTED}}
+            bars = {**learned, **scripted, "heuristic": heuristic}
             path = run_dir / "figures" / f"coverage-{experiment}-comm-{comm_label(comm)}.png"
             figures[f"Coverage, {experiment}, communication {comm_label(comm)}"] = plots.final_bars(
                 bars,
@@ -583,7 +609,8 @@ def _setting_lines(size: Size, names: tuple[str, ...]) -> list[str]:
             f"{on_policy_updates(size)} updates."
         )
     lines += [
-        f"- Scripted: {', '.join(SCRIPTED)} (the true state; communication does not change them).",
+        f"- Scripted: {', '.join(SCRIPTED)}; random tilting and the oracle do not read the "
+        "channel (one cell per experiment), the heuristic does (one cell per setting).",
         f"- Evaluation: {size.eval_episodes} episodes on fixed keys (seed {EVAL_SEED}), the "
         "same for every method. Learner intervals: bootstrap over training seeds (IQM); "
         "scripted intervals: bootstrap over episodes (mean).",
