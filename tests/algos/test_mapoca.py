@@ -15,12 +15,14 @@ from PIL import Image
 import spacemarl.envs  # noqa: F401  (registers the environments)
 from spacemarl.algos import make_algorithm
 from spacemarl.algos.common.critics import AttentionCritic
+from spacemarl.algos.common.evaluation import evaluate
 from spacemarl.algos.mapoca import (
     MAPOCA,
     MAPOCAConfig,
     group_lambda_returns,
     team_rewards,
 )
+from spacemarl.analysis.stats import paired_difference
 from spacemarl.cli.main import main
 from spacemarl.core import make
 from spacemarl.pipeline import load_policies
@@ -380,3 +382,53 @@ def test_train_resume_eval_render_from_the_command_line(
     assert main(["render", str(run_dir), "--out", str(gif)]) == 0
     with Image.open(gif) as image:
         assert image.n_frames == 4 + 1  # the reset and the team preset's four steps
+
+
+# -- the headline: posthumous credit ------------------------------------------------------------
+
+# Fixed before either learner ran on the task. posthumous-v0 "team": 4 agents, the 2 pioneers
+# decide on the first step and are removed; the survivors are paid the mean decision (payoffs
+# 0 and 1) at the end. Both learners get the same sizes, updates and paired seeds, everything
+# else their own defaults (MA-POCA's schedules decay over the run, as ML-Agents' over
+# max_steps). The score is the team reward the pioneers' decisions earn (info.paid: 1 when both
+# choose the better decision, 0.5 expected from pioneers that act at random), under each
+# learner's stochastic policy on 64 fixed evaluation episodes. Claims: (1) MA-POCA credits the
+# pioneers — its greedy decisions are optimal (paid ≥ 0.99; the next possible value is 0.5) on
+# every seed; (2) MA-POCA beats MAPPO, whose dead agents are terminated (no credit reaches a
+# pioneer): the paired difference's 95 % bootstrap interval lies above 0.
+HEADLINE_SEEDS, HEADLINE_UPDATES = 6, 100
+SIZES = {"num_envs": 16, "rollout_length": 8, "num_minibatches": 2, "hidden_sizes": (32,)}
+
+
+def _train_and_score(name: str, config: dict[str, object]) -> tuple[np.ndarray, np.ndarray]:
+    env, params = make("posthumous-v0", "team")
+    algo = make_algorithm(name, env, config)
+    keys = jax.random.split(jax.random.PRNGKey(2026), HEADLINE_SEEDS)
+    states, _ = jax.jit(jax.vmap(lambda k: algo.run(algo.init(k, params), HEADLINE_UPDATES)))(keys)
+    eval_keys = jax.random.split(jax.random.PRNGKey(99), 64)
+
+    def paid(state: object, deterministic: bool) -> jax.Array:
+        result = evaluate(env, params, algo.policy(state, deterministic), eval_keys)
+        return jnp.mean(result.info.paid)
+
+    score = jax.jit(jax.vmap(paid, in_axes=(0, None)), static_argnums=1)
+    return np.asarray(score(states, True)), np.asarray(score(states, False))
+
+
+def test_mapoca_credits_agents_that_died_and_beats_mappo_on_posthumous() -> None:
+    poca_greedy, poca = _train_and_score(
+        "mapoca",
+        {
+            **SIZES,
+            "critic_embed_dim": 16,
+            "critic_hidden_sizes": (32,),
+            "decay_updates": HEADLINE_UPDATES,
+        },
+    )
+    _, mappo = _train_and_score("mappo", {**SIZES, "critic_hidden_sizes": (32,)})
+    print(f"paid per seed: MA-POCA greedy {poca_greedy.round(3).tolist()}")
+    print(f"stochastic: MA-POCA {poca.round(3).tolist()}, MAPPO {mappo.round(3).tolist()}")
+    diff = paired_difference(poca, mappo, n_boot=10_000)
+    print(f"MA-POCA − MAPPO {diff.mean:.3f} [{diff.low:.3f}, {diff.high:.3f}]")
+    assert np.all(poca_greedy >= 0.99), poca_greedy
+    assert diff.low > 0.0, diff
