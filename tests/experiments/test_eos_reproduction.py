@@ -26,6 +26,8 @@ SMOKE_KEYS = [
     "indirect-partial-r1-a2c",
     "indirect-partial-r2-a2c",
     "direct-3-heterogeneous-a2c",
+    "direct-3-heterogeneous-mappo",
+    "direct-3-heterogeneous-mapoca",
 ]
 
 
@@ -66,8 +68,46 @@ def test_cells_are_pipeline_runs_with_paired_seeds_and_shared_evaluation_keys() 
         "indirect-partial-r2-a2c",
         "indirect-partial-r3-a2c",
         "direct-3-homogeneous-a2c",
+        "direct-3-homogeneous-mappo",
+        "direct-3-homogeneous-mapoca",
         "direct-3-heterogeneous-a2c",
+        "direct-3-heterogeneous-mappo",
+        "direct-3-heterogeneous-mapoca",
     ]
+
+
+@pytest.mark.parametrize("size_name", ["smoke", "quick", "medium", "full"])
+def test_direct_learners_share_seeds_evaluation_and_budget(size_name: str) -> None:
+    size = eos.SIZES[size_name]
+    specs = {s.key: eos.run_spec(size, s) for s in eos.settings(size) if s.part == "direct"}
+    a2c_budget = size.multi_updates * eos.a2c_steps_per_update(size)
+    for preset in size.direct:
+        a2c = specs[f"{preset}-a2c"]
+        for algo in ("mappo", "mapoca"):
+            spec = specs[f"{preset}-{algo}"]
+            assert (spec.algo, spec.preset, spec.overrides) == (algo, preset, {})
+            same = ("seeds", "seed", "eval_seed", "eval_episodes", "env_id")
+            assert [getattr(spec, f) for f in same] == [getattr(a2c, f) for f in same]
+            config = spec.config
+            # the A2C cells' environments, the same team env-steps per seed
+            assert config["num_envs"] == a2c.config.get("num_envs", 16)
+            assert spec.updates * config["num_envs"] * config["rollout_length"] == a2c_budget
+            if algo == "mapoca":  # lr, ε and β decay over the run, as ML-Agents' max_steps
+                assert config["decay_updates"] == spec.updates
+    if size_name in ("quick", "medium"):
+        # networks of the A2C cells' width (64 → 64) where the configs allow
+        mappo = specs["direct-3-heterogeneous-mappo"].config
+        mapoca = specs["direct-3-heterogeneous-mapoca"].config
+        assert mappo["hidden_sizes"] == mappo["critic_hidden_sizes"] == [64, 64]
+        assert mapoca["hidden_sizes"] == mapoca["critic_hidden_sizes"] == [64, 64]
+        assert mapoca["critic_embed_dim"] == 64
+    assert eos.batch_schedule(size)[2] == a2c_budget
+
+
+def test_a_budget_that_is_no_whole_number_of_updates_is_refused() -> None:
+    size = dataclasses.replace(eos.SIZES["quick"], batch_rollout=7)  # 96 000 / (32 × 7)
+    with pytest.raises(ValueError, match="batch_rollout = 7"):
+        eos.batch_schedule(size)
 
 
 def test_capture_cap_is_twenty_times_the_team_memory() -> None:
@@ -93,6 +133,7 @@ def _fake(
     captured: list[float] | None = None,
     transferred: list[float] | None = None,
     finished: list[int] | None = None,
+    per_satellite: list[list[float]] | None = None,
 ) -> dict[str, Any]:
     """A run_cell result of ``setting`` with the same curve in every seed."""
     zeros = [0.0] * POINTS
@@ -103,10 +144,21 @@ def _fake(
     spec = eos.run_spec(dataclasses.replace(eos.SIZES["smoke"], seeds=SEEDS), setting)
     info = {name: rows(None) for name in eos.INFO_COLUMNS}
     info.update({eos.CAPTURED: rows(captured), eos.TRANSFERRED: rows(transferred)})
+    evaluated = {eos.CAPTURED: eval_captured, eos.TRANSFERRED: [0.0] * SEEDS}
+    evaluation: dict[str, Any] = {
+        "return": [0.0] * SEEDS,
+        "info": {**evaluated, eos.DOWNLINKED: [0.0] * SEEDS},
+    }
+    if per_satellite is not None:
+        evaluation["info_per_agent"] = {"captured": per_satellite}
     return {
         "spec": spec.to_json(),
-        "evaluation": {"return": [0.0] * SEEDS, "info": {eos.CAPTURED: eval_captured}},
-        "heuristic": {"return": [0.0], "info": {eos.CAPTURED: [0.0]}},
+        "seconds": 1.0,
+        "evaluation": evaluation,
+        "heuristic": {
+            "return": [0.0],
+            "info": {eos.CAPTURED: [0.0], eos.TRANSFERRED: [0.0], eos.DOWNLINKED: [0.0]},
+        },
         "curves": {
             "updates": list(range(1, POINTS + 1)),
             "episodes": {
@@ -265,6 +317,43 @@ def test_initial_levels_ignore_the_points_before_the_first_finished_episode() ->
     assert _claim(claims, "3 homogeneous: transfers fall").estimate == 0.0
 
 
+def test_direct_table_gives_each_satellites_share_and_the_paired_difference() -> None:
+    heterogeneous = "direct-3-heterogeneous"
+    results = _results()
+    # MAPPO: greedy captures 10 more than A2C (55) in every seed; satellite 0 takes 3/4
+    results[f"{heterogeneous}-mappo"] = _fake(
+        eos.Setting("direct", "mappo", heterogeneous),
+        [65.0] * SEEDS,
+        [60.0] * POINTS,
+        per_satellite=[[30.0, 10.0, 0.0]] * (SEEDS - 1) + [[0.0, 0.0, 0.0]],
+    )
+    shares = eos.capture_shares(results[f"{heterogeneous}-mappo"])
+    assert shares is not None and shares.shape == (SEEDS, 3)
+    np.testing.assert_allclose(shares[0], [0.75, 0.25, 0.0])
+    assert np.all(np.isnan(shares[-1]))  # a seed without captures has no shares
+    assert eos.capture_shares(results[f"{heterogeneous}-a2c"]) is None  # no per-agent counts
+    rows = {(r[0], r[1]): r for r in eos.direct_rows(results)}
+    assert set(rows) == {
+        ("direct-3-homogeneous", "A2C"),
+        ("direct-3-homogeneous", "heuristic"),
+        (heterogeneous, "A2C"),
+        (heterogeneous, "MAPPO"),
+        (heterogeneous, "heuristic"),
+    }
+    mappo = rows[(heterogeneous, "MAPPO")]
+    assert mappo[3].startswith("65.0 [65.0, 65.0]")  # IQM [CI] of the greedy captures
+    assert mappo[4] == "+10.0 [+10.0, +10.0]"  # paired with A2C's 55 seed by seed
+    assert mappo[7] == "0.75 / 0.25 / 0.00"  # the mean over the seeds that captured
+    assert rows[(heterogeneous, "A2C")][4] == "—" and rows[(heterogeneous, "A2C")][7] == "—"
+    # the budget column reads the cell's last curve point (made up here: 10 updates)
+    assert mappo[2] == f"{eos.team_env_steps(results[f'{heterogeneous}-mappo'])[-1]:.0f}"
+    section = eos._direct_section(results)
+    assert section is not None and "MA-POCA" in section.title
+    assert eos._direct_section({}) is None
+    # no claim is about the new learners: the claims are the same 13
+    assert len(eos.claims_of(results)) == 13
+
+
 def test_missing_cells_are_not_run() -> None:
     claims = eos.claims_of({})
     assert len(claims) == 13
@@ -295,7 +384,10 @@ def test_smoke_run_writes_the_report_folder(smoke_run: ReproductionOutcome) -> N
     assert len(smoke_run.claims) == 13
     with (run_dir / "results" / "curves.csv").open() as handle:
         rows = list(csv.DictReader(handle))
-    assert len(rows) == len(SMOKE_KEYS) * size.seeds * size.points
+    points = [len(smoke_run.results[key]["curves"]["updates"]) for key in SMOKE_KEYS]
+    assert len(rows) == size.seeds * sum(points)
+    # MAPPO and MA-POCA: one update of 4 envs × 40 steps, the A2C cell's 8 × 4 × 5
+    assert points == [size.points] * 5 + [1, 1]
     with (run_dir / "results" / "evaluation.csv").open() as handle:
         rows = list(csv.DictReader(handle))
     assert len(rows) == len(SMOKE_KEYS) * (size.seeds + 1)
@@ -313,6 +405,34 @@ def test_smoke_run_writes_the_report_folder(smoke_run: ReproductionOutcome) -> N
     assert eos.team_env_steps(result)[-1] == size.single_updates * 4 * 5
     claim = find_claim(smoke_run.claims, "A2C reaches the cap")
     assert claim.per_seed == tuple(result["evaluation"]["info"][eos.CAPTURED])
+
+
+def test_smoke_run_trains_mappo_and_mapoca_beside_a2c(smoke_run: ReproductionOutcome) -> None:
+    size = eos.SIZES["smoke"]
+    budget = size.multi_updates * 4 * 5
+    for algo in ("a2c", "mappo", "mapoca"):
+        result = smoke_run.results[f"direct-3-heterogeneous-{algo}"]
+        assert result["algorithm"] == algo
+        assert eos.team_env_steps(result)[-1] == budget
+        # every satellite's greedy captures; their sum is the team's total, seed by seed
+        per_satellite = np.asarray(result["evaluation"]["info_per_agent"]["captured"])
+        assert per_satellite.shape == (size.seeds, 3)
+        np.testing.assert_allclose(
+            per_satellite.sum(axis=1), result["evaluation"]["info"][eos.CAPTURED], rtol=1e-6
+        )
+        # EOS's per-agent info fields average over the satellites in "info"
+        np.testing.assert_allclose(
+            per_satellite.mean(axis=1), result["evaluation"]["info"]["captured"], rtol=1e-6
+        )
+    report = (smoke_run.run_dir / "report.md").read_text()
+    assert "## Direct cooperation: A2C, MAPPO and MA-POCA" in report
+    for name in ("| direct-3-heterogeneous | MAPPO |", "| direct-3-heterogeneous | MA-POCA |"):
+        assert name in report
+    with (smoke_run.run_dir / "results" / "evaluation.csv").open() as handle:
+        rows = [r for r in csv.DictReader(handle) if r["cell"].endswith("-mapoca")]
+    assert len(rows) == size.seeds + 1 and all(
+        len(r["captured_per_satellite"].split()) == 3 for r in rows
+    )
 
 
 def test_saved_policies_reload_to_the_reported_evaluation(smoke_run: ReproductionOutcome) -> None:

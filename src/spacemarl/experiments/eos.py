@@ -10,7 +10,9 @@ Three parts, as in the document's chapter 4:
   document reports that R2 learns fastest.
 - **direct** — A2C with R2 on ``direct-2-heterogeneous``, ``direct-3-homogeneous`` (reports:
   never 600 captures, transfers drop to 0) and ``direct-3-heterogeneous`` (reports: 50–60
-  captures per episode with very few transfers — "lazy agents").
+  captures per episode with very few transfers — "lazy agents"); beside it, MAPPO and MA-POCA
+  (issue 9: the stronger learners seed 003 uses) on the same settings, seeds, evaluation keys
+  and budget in team env-steps, reported in a table (no claim of the document is about them).
 
 It runs on the reproduction framework (:mod:`spacemarl.experiments.framework`): this module
 supplies its sizes, its cells (:func:`grid`: one :class:`~spacemarl.pipeline.RunSpec` per
@@ -32,10 +34,12 @@ from typing import Any
 
 import numpy as np
 
+import spacemarl.algos  # noqa: F401  (registers the learners whose configs the cells use)
+from spacemarl.algos.api import make_config
 from spacemarl.analysis import plots
 from spacemarl.analysis.claims import Claim, Rule
 from spacemarl.analysis.report import markdown_table, write_csv
-from spacemarl.analysis.stats import bootstrap_ci, iqm, running_average
+from spacemarl.analysis.stats import bootstrap_ci, iqm, paired_difference, running_average
 from spacemarl.core.registry import make
 from spacemarl.experiments.framework import Analysis, Reproduction, ResultsByKey, Section
 from spacemarl.pipeline.cell import spec_cell
@@ -54,6 +58,9 @@ DIRECT: tuple[str, ...] = (
     "direct-3-heterogeneous",
 )
 SINGLE_ALGOS: tuple[str, ...] = ("dqn", "a2c")
+# the direct part's learners: the seed's A2C, then MAPPO and MA-POCA beside it
+DIRECT_ALGOS: tuple[str, ...] = ("a2c", "mappo", "mapoca")
+ON_POLICY_BATCH = ("mappo", "mapoca")  # PPO-family learners: a long rollout per update
 # the EOS episode info fields the curves and evaluations report (team totals per episode)
 CAPTURED, TRANSFERRED, DOWNLINKED = "captured_total", "transferred_total", "downlinked_total"
 INFO_COLUMNS: tuple[str, ...] = (CAPTURED, TRANSFERRED, DOWNLINKED, "length", "starved")
@@ -89,6 +96,19 @@ SMALL_DQN: dict[str, Any] = {
     "learning_starts": 512,
     "hidden_sizes": (64, 64),
 }
+# MAPPO and MA-POCA at the A2C cells' width (64 → 64); the rest: each learner's defaults
+SMALL_MAPPO: dict[str, Any] = {"hidden_sizes": (64, 64), "critic_hidden_sizes": (64, 64)}
+SMALL_MAPOCA: dict[str, Any] = {
+    "hidden_sizes": (64, 64),
+    "critic_embed_dim": 64,
+    "critic_hidden_sizes": (64, 64),
+}
+TINY_MAPPO: dict[str, Any] = {"hidden_sizes": (8,), "critic_hidden_sizes": (8,)}
+TINY_MAPOCA: dict[str, Any] = {
+    "hidden_sizes": (8,),
+    "critic_embed_dim": 8,
+    "critic_hidden_sizes": (8,),
+}
 
 
 @dataclass(frozen=True)
@@ -104,6 +124,11 @@ class Size:
         a2c, dqn: config fields of every A2C / DQN cell (the rest: the seed's defaults).
         coverages: single-agent coverage settings; single_algos: the learners compared there.
         observations, rewards: the indirect grid; direct: the direct-cooperation presets.
+        direct_algos: the learners of the direct part (A2C first).
+        mappo, mapoca: config fields of the MAPPO / MA-POCA cells (the rest: their defaults;
+            ``num_envs`` is the A2C cells', ``rollout_length`` is ``batch_rollout``).
+        batch_rollout: steps per environment per update of MAPPO and MA-POCA; their updates
+            are the A2C cells' team env-steps ÷ (``num_envs`` × this), which must be whole.
     """
 
     seeds: int
@@ -119,6 +144,10 @@ class Size:
     observations: tuple[str, ...] = OBSERVATIONS
     rewards: tuple[str, ...] = REWARDS
     direct: tuple[str, ...] = DIRECT
+    direct_algos: tuple[str, ...] = DIRECT_ALGOS
+    mappo: dict[str, Any] = field(default_factory=dict)
+    mapoca: dict[str, Any] = field(default_factory=dict)
+    batch_rollout: int = 125
 
 
 SIZES: dict[str, Size] = {
@@ -142,6 +171,9 @@ SIZES: dict[str, Size] = {
         observations=("partial",),
         rewards=("r1", "r2"),
         direct=("direct-3-heterogeneous",),
+        mappo=TINY_MAPPO,
+        mapoca=TINY_MAPOCA,
+        batch_rollout=40,  # 8 × 4 × 5 = 160 team env-steps: 4 envs × 40 steps, one update
     ),
     # minutes on 2 cores: the single-agent claim at a size where A2C reaches the cap (480 k
     # team steps per seed), one observation mode of the indirect grid and the two
@@ -158,6 +190,8 @@ SIZES: dict[str, Size] = {
         coverages=("12.5-25",),
         observations=("partial",),
         direct=("direct-3-homogeneous", "direct-3-heterogeneous"),
+        mappo=SMALL_MAPPO,
+        mapoca=SMALL_MAPOCA,
     ),
     # every cell of the grid, small networks
     "medium": Size(
@@ -169,6 +203,8 @@ SIZES: dict[str, Size] = {
         multi_updates=1000,
         a2c=SMALL_A2C,
         dqn=SMALL_DQN,
+        mappo=SMALL_MAPPO,
+        mapoca=SMALL_MAPOCA,
     ),
     # the document's scale: its networks and hyper-parameters (A2C 1024 ReLU → 512 tanh,
     # lr 3e-4, 16 envs × 5 steps, 8–24 M team steps per cell; DQN Table 3.1 with one env,
@@ -193,7 +229,8 @@ class Setting:
 
     Attributes:
         part: ``single``, ``indirect`` or ``direct``.
-        algo: ``a2c`` or ``dqn``.
+        algo: ``a2c`` or ``dqn`` (single), ``a2c`` (indirect), any of :data:`DIRECT_ALGOS`
+            (direct).
         preset: an EOS preset; overrides: its coverage (single) or reward (indirect).
     """
 
@@ -224,8 +261,37 @@ def settings(size: Size) -> list[Setting]:
         for obs in size.observations
         for reward in size.rewards
     ]
-    out += [Setting("direct", "a2c", preset, {}) for preset in size.direct]
+    out += [
+        Setting("direct", algo, preset, {}) for preset in size.direct for algo in size.direct_algos
+    ]
     return out
+
+
+def a2c_steps_per_update(size: Size) -> int:
+    """Team env-steps of one A2C update at ``size``: ``num_envs × rollout_length``."""
+    config = make_config("a2c", dict(size.a2c))
+    return int(config.num_envs) * int(config.rollout_length)
+
+
+def batch_schedule(size: Size) -> tuple[int, int, int]:
+    """``(num_envs, updates, team env-steps)`` of a MAPPO / MA-POCA cell at ``size``.
+
+    The budget is the multi-agent A2C cells' (``multi_updates`` × A2C's env-steps per update),
+    collected by A2C's number of environments with ``batch_rollout`` steps each per update.
+
+    Raises:
+        ValueError: the budget is not a whole number of such updates.
+    """
+    num_envs = int(make_config("a2c", dict(size.a2c)).num_envs)
+    budget = size.multi_updates * a2c_steps_per_update(size)
+    per_update = num_envs * size.batch_rollout
+    if budget % per_update:
+        raise ValueError(
+            f"eos: the A2C cells' budget of {budget} team env-steps is not a whole number of "
+            f"MAPPO / MA-POCA updates of {num_envs} envs × batch_rollout = {size.batch_rollout} "
+            "steps; choose a batch_rollout that divides it"
+        )
+    return num_envs, budget // per_update, budget
 
 
 def run_spec(size: Size, setting: Setting) -> RunSpec:
@@ -234,6 +300,16 @@ def run_spec(size: Size, setting: Setting) -> RunSpec:
         updates = size.dqn_updates
         # DQN sizes its replay buffer from the planned updates
         config = {"total_updates": updates, **size.dqn}
+    elif setting.algo in ON_POLICY_BATCH:
+        num_envs, updates, _ = batch_schedule(size)
+        config = {
+            "num_envs": num_envs,
+            "rollout_length": size.batch_rollout,
+            **(size.mappo if setting.algo == "mappo" else size.mapoca),
+        }
+        if setting.algo == "mapoca":
+            # ML-Agents decays lr, ε and β linearly over the whole run (its max_steps)
+            config["decay_updates"] = updates
     else:
         updates = size.single_updates if setting.part == "single" else size.multi_updates
         config = dict(size.a2c)
@@ -287,11 +363,12 @@ def training_episodes(result: dict[str, Any]) -> np.ndarray:
 
 
 def team_env_steps(result: dict[str, Any]) -> np.ndarray:
-    """``(points,)`` team transitions collected by the end of each block (A2C / DQN)."""
+    """``(points,)`` team transitions collected by the end of each block (the on-policy
+    learners: ``num_envs × rollout_length`` per update; DQN: ``num_envs × steps_per_update``)."""
     spec = result["spec"]
-    config = spec["config"]
-    per_update = config["num_envs"] * (
-        config["rollout_length"] if spec["algo"] == "a2c" else config["steps_per_update"]
+    config = make_config(spec["algo"], spec["config"])
+    per_update = config.num_envs * (
+        config.steps_per_update if spec["algo"] == "dqn" else config.rollout_length
     )
     return np.asarray(result["curves"]["updates"], np.float64) * per_update
 
@@ -595,11 +672,11 @@ def analyse(results: ResultsByKey, size: Size, run_dir: Path) -> Analysis:
     ``results/evaluation.csv`` (every cell's greedy evaluation per seed and its heuristic).
     """
     _write_tables(run_dir, results)
-    return Analysis(
-        claims_of(results),
-        _figures(run_dir, results),
-        [_setting(size), _cells_section(results)],
-    )
+    sections = [_setting(size), _cells_section(results)]
+    direct = _direct_section(results)
+    if direct is not None:
+        sections.append(direct)
+    return Analysis(claims_of(results), _figures(run_dir, results), sections)
 
 
 CURVE_COLUMNS: tuple[str, ...] = (CAPTURED, TRANSFERRED, DOWNLINKED, "length")
@@ -622,10 +699,16 @@ def _write_tables(run_dir: Path, results: ResultsByKey) -> None:
                 )
         for policy in ("evaluation", "heuristic"):
             summary = result[policy]
+            per_satellite = summary.get("info_per_agent", {}).get("captured")
             for seed, ret in enumerate(summary["return"]):
                 eval_rows.append(
                     [key, "learned" if policy == "evaluation" else "heuristic", seed, ret]
                     + [summary["info"][name][seed] for name in INFO_COLUMNS]
+                    + [
+                        ""
+                        if per_satellite is None
+                        else " ".join(f"{x:g}" for x in per_satellite[seed])
+                    ]
                 )
     write_csv(
         out / "curves.csv",
@@ -634,7 +717,7 @@ def _write_tables(run_dir: Path, results: ResultsByKey) -> None:
     )
     write_csv(
         out / "evaluation.csv",
-        ["cell", "policy", "seed", "return", *INFO_COLUMNS],
+        ["cell", "policy", "seed", "return", *INFO_COLUMNS, "captured_per_satellite"],
         eval_rows,
     )
 
@@ -712,6 +795,7 @@ def _setting(size: Size) -> Section:
             f"- updates per cell: single-agent A2C {size.single_updates}, DQN "
             f"{size.dqn_updates}, multi-agent A2C {size.multi_updates}; {size.points} curve "
             "points per cell",
+            _batch_text(size),
             "- training curves: the mean over the training episodes that finished in each "
             "block of updates (all parallel environments); before a seed's first finished "
             "episode, its first measured value; x = training episodes finished (mean over seeds)",
@@ -720,6 +804,25 @@ def _setting(size: Size) -> Section:
             f"inside a band) is *uninformative* when the cell's training captures moved by "
             f"less than {LEARNED_FRACTION:.0%} of the cap between the two",
         ],
+    )
+
+
+def _batch_text(size: Size) -> str:
+    learners = [a for a in size.direct_algos if a in ON_POLICY_BATCH]
+    if not learners or not size.direct:
+        return "- direct part: A2C only"
+    num_envs, updates, budget = batch_schedule(size)
+    configs = "; ".join(
+        f"{LEARNER_NAMES[a]} {_config_text(size.mappo if a == 'mappo' else size.mapoca)}"
+        for a in learners
+    )
+    return (
+        f"- direct part: {', '.join(LEARNER_NAMES[a] for a in size.direct_algos)} on the same "
+        f"seeds and evaluation keys, each {budget} team env-steps per seed (the multi-agent A2C "
+        f"budget); MAPPO and MA-POCA collect {num_envs} envs × {size.batch_rollout} steps per "
+        f"update, {updates} update{'' if updates == 1 else 's'} ({configs}; the rest: their "
+        "defaults, MA-POCA's lr, ε and "
+        "β decaying linearly over the run)"
     )
 
 
@@ -769,6 +872,120 @@ def _cells_section(results: ResultsByKey) -> Section:
         "point: `results/curves.csv`; evaluation per seed: `results/evaluation.csv`.",
     ]
     return Section("Cells", lines)
+
+
+# -- the direct part's learners side by side ----------------------------------------------------
+LEARNER_NAMES = {"a2c": "A2C", "mappo": "MAPPO", "mapoca": "MA-POCA", "dqn": "DQN"}
+
+
+def capture_shares(result: dict[str, Any], policy: str = "evaluation") -> np.ndarray | None:
+    """``(seeds, num_agents)`` each satellite's share of its team's captures in the greedy
+    evaluation (per seed: captures per episode of satellite ``i`` ÷ the team's; NaN for a
+    seed that captured nothing), or None where the result has no per-satellite counts."""
+    per_agent = result[policy].get("info_per_agent", {})
+    if "captured" not in per_agent:
+        return None
+    captured = np.asarray(per_agent["captured"], np.float64)  # (seeds, N)
+    total = captured.sum(axis=-1, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(total > 0, captured / total, np.nan)
+
+
+def _shares_text(shares: np.ndarray | None) -> str:
+    if shares is None:
+        return "—"
+    seeds_with_captures = ~np.all(np.isnan(shares), axis=-1)
+    if not np.any(seeds_with_captures):
+        return "no captures"
+    mean = np.nanmean(shares[seeds_with_captures], axis=0)
+    return " / ".join(f"{x:.2f}" for x in mean)
+
+
+def _paired_text(a: np.ndarray, b: np.ndarray) -> str:
+    if a.shape != b.shape or a.size < 2:
+        return "—"
+    d = paired_difference(a, b)
+    return f"{d.mean:+.1f} [{d.low:+.1f}, {d.high:+.1f}]"
+
+
+def direct_rows(results: ResultsByKey) -> list[list[Any]]:
+    """One row per direct preset × learner (and the heuristic) of the learners' table."""
+    rows: list[list[Any]] = []
+    for preset in DIRECT:
+        present = [a for a in DIRECT_ALGOS if f"{preset}-{a}" in results]
+        if not present:
+            continue
+        baseline = results.get(f"{preset}-a2c")
+        for algo in present:
+            result = results[f"{preset}-{algo}"]
+            captured = evaluated(result, CAPTURED)
+            versus = (
+                _paired_text(captured, evaluated(baseline, CAPTURED))
+                if baseline is not None and algo != "a2c"
+                else "—"
+            )
+            rows.append(
+                [
+                    preset,
+                    LEARNER_NAMES.get(algo, algo),
+                    f"{team_env_steps(result)[-1]:.0f}",
+                    _iqm_text(captured),
+                    versus,
+                    _iqm_text(evaluated(result, TRANSFERRED)),
+                    _iqm_text(evaluated(result, DOWNLINKED)),
+                    _shares_text(capture_shares(result)),
+                    f"{iqm(final_level(curve(result, CAPTURED))):.1f}",
+                    f"{iqm(final_level(curve(result, TRANSFERRED))):.1f}",
+                    f"{result['seconds']:.0f}",
+                ]
+            )
+        first = results[f"{preset}-{present[0]}"]
+        rows.append(
+            [
+                preset,
+                "heuristic",
+                "—",
+                f"{evaluated(first, CAPTURED, 'heuristic')[0]:.1f}",
+                "—",
+                f"{evaluated(first, TRANSFERRED, 'heuristic')[0]:.1f}",
+                f"{evaluated(first, DOWNLINKED, 'heuristic')[0]:.1f}",
+                _shares_text(capture_shares(first, "heuristic")),
+                "—",
+                "—",
+                "—",
+            ]
+        )
+    return rows
+
+
+def _direct_section(results: ResultsByKey) -> Section | None:
+    rows = direct_rows(results)
+    if not rows:
+        return None
+    lines = markdown_table(
+        [
+            "scenario",
+            "learner",
+            "team env-steps per seed",
+            "greedy eval captured (IQM [95 % CI])",
+            "captured − A2C (paired mean [95 % CI])",
+            "greedy eval transferred",
+            "greedy eval downlinked",
+            "share of captures per satellite (greedy, mean over seeds)",
+            "final training captured",
+            "final training transferred",
+            "seconds",
+        ],
+        rows,
+    )
+    lines += [
+        "",
+        "Every learner of a scenario trains on the same seeds for the same team env-steps and "
+        "is evaluated greedily on the same keys as the heuristic. Transfers and downlinks count "
+        "memory units (every pass of an image between satellites counts). No claim of the "
+        "document is about MAPPO or MA-POCA: this table is reported, nothing in it is asserted.",
+    ]
+    return Section("Direct cooperation: A2C, MAPPO and MA-POCA", lines)
 
 
 REPRODUCTION: Reproduction[Size] = Reproduction(
