@@ -10,6 +10,9 @@ from spacemarl.envs.eos import make_eos
 from spacemarl.envs.rover import PRESETS as ROVER_PRESETS
 from spacemarl.envs.rover import heuristic_policy as rover_heuristic
 from spacemarl.envs.rover import make_rover
+from spacemarl.envs.scouts import PRESETS as SCOUTS_PRESETS
+from spacemarl.envs.scouts import heuristic_policy as scouts_heuristic
+from spacemarl.envs.scouts import make_scouts
 from spacemarl.envs.ship_tracking import PRESETS as SHIP_TRACKING_PRESETS
 from spacemarl.envs.ship_tracking import heuristic_policy as ship_tracking_heuristic
 from spacemarl.envs.ship_tracking import make_ship_tracking
@@ -114,4 +117,24 @@ register(
     renderer=_ship_tracking_frame,
 )
 
-__all__ = ["make_eos", "make_rover", "make_ship_tracking"]
+
+
+def _scouts_frame(env: Any, params: Any, states: Sequence[Any]) -> Any:
+    """The scouts renderer (the field with the tracks so far, beside the team's map),
+    imported on first use like the rover's."""
+    from spacemarl.envs.scouts.render import render_frame
+
+    return render_frame(env, params, states)
+
+
+register(
+    "scouts-v0",
+    make_scouts,
+    SCOUTS_PRESETS,
+    "seed",
+    "lunar mining scouts map resource clusters from a noisy satellite prior (seed 002)",
+    heuristic=scouts_heuristic,
+    renderer=_scouts_frame,
+)
+
+__all__ = ["make_eos", "make_rover", "make_scouts", "make_ship_tracking"]
