@@ -224,6 +224,8 @@ def test_resume_at_another_size_is_refused_before_anything_is_written(tmp_path: 
     before = {p.name: p.read_bytes() for p in folder.iterdir()}
     with pytest.raises(ValueError, match=r"at size 'smoke' with other cells; continue it with"):
         run_study(ROVER, size="quick", resume=folder, progress=False)
-    with pytest.raises(ValueError, match=r"belongs to study 'rover-comm-radius', not 'other'"):
+    with pytest.raises(
+        ValueError, match=r"belongs to another study \('rover-comm-radius', not 'other'\)"
+    ):
         run_study(parse_spec({**_spec(), "name": "other"}), resume=folder, progress=False)
     assert {p.name: p.read_bytes() for p in folder.iterdir()} == before

@@ -502,8 +502,8 @@ def run_study(
         stored = read_json(stored_path)
         if stored.get("name") != study.name:
             raise ValueError(
-                f"--resume {run_dir}: that folder belongs to study {stored.get('name')!r}, "
-                f"not {study.name!r}"
+                f"--resume {run_dir}: that folder belongs to another study "
+                f"({stored.get('name')!r}, not {study.name!r})"
             )
         if stored.get("size") != size or stored.get("cells") != cell_json:
             raise ValueError(
