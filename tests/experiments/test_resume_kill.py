@@ -1,5 +1,7 @@
 """A SIGKILLed ``spacemarl train`` resumes bit-identical, for CCEA (populations) and DQN (replay,
-target network, ε schedule): the whole training state is in the checkpoint."""
+target network, ε schedule): the whole training state is in the checkpoint. A SIGKILLed
+``spacemarl reproduce … --size smoke`` and ``spacemarl study`` resume with ``--resume`` into the
+same folder: no cell lost, duplicated or changed."""
 
 from __future__ import annotations
 
