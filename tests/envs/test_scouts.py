@@ -246,7 +246,8 @@ def test_sparse_reward_is_paid_once_at_the_end() -> None:
         state, ts = ENV.step(KEY, state, a, PARAMS)
         rewards.append(np.asarray(ts.reward))
     # 4 decisions (16 ticks / 4): only the last pays R = 0.6 / 0.8 to every scout
-    np.testing.assert_allclose(np.stack(rewards), [[0, 0], [0, 0], [0, 0], [0.75, 0.75]], rtol=1e-6)
+    expected = np.array([[0, 0], [0, 0], [0, 0], [0.75, 0.75]])
+    np.testing.assert_allclose(np.stack(rewards), expected, rtol=1e-6)
     assert bool(ts.truncated) and not bool(ts.terminated)
 
 
@@ -338,11 +339,11 @@ def test_binary_ids_and_sensor_failure() -> None:
     np.testing.assert_array_equal(obs[:, 8:], binary_ids(5))  # the id is not a sensor
     # half the readings fail on average
     env, params = make_scouts("small", num_agents=5, sensor_dropout=0.5)
-    obs = jax.vmap(lambda k: env.reset(k, params)[1].obs)(jax.random.split(KEY, 200))
+    noisy = jax.vmap(lambda k: env.reset(k, params)[1].obs)(jax.random.split(KEY, 200))
     clean = jax.vmap(lambda k: env.sense(env.reset(k, params)[0], params))(
         jax.random.split(KEY, 200)
     )
-    zeroed = np.mean((np.asarray(obs) == 0) & (np.asarray(clean) != 0)) / np.mean(
+    zeroed = np.mean((np.asarray(noisy) == 0) & (np.asarray(clean) != 0)) / np.mean(
         np.asarray(clean) != 0
     )
     assert zeroed == pytest.approx(0.5, abs=0.03)

@@ -6,6 +6,7 @@ that ends with the seed's reward R paid to every scout."""
 from __future__ import annotations
 
 import warnings
+from typing import Any
 
 import numpy as np
 import pytest
@@ -18,7 +19,10 @@ from spacemarl.interop import make_parallel_env
 # small-fake keeps its fake groups, id and sensor failure, but no scout dead from the start:
 # the adapter leaves such agents out of ``agents`` from the reset on, and PettingZoo's API test
 # then warns that not every possible agent ended (the adapter's documented behaviour)
-SHORT = {"seed": {"episode_ticks": 48}, "small-fake": {"dead_at_start_prob": 0.0}}
+SHORT: dict[str, dict[str, Any]] = {
+    "seed": {"episode_ticks": 48},
+    "small-fake": {"dead_at_start_prob": 0.0},
+}
 
 
 @pytest.mark.parametrize("preset", PRESETS)
