@@ -262,23 +262,29 @@ def to_csv(runs: list[RunRecord]) -> str:
     return buffer.getvalue()
 
 
+def _summary_writer(folder: Path | None) -> Any:
+    """A tensorboardX ``SummaryWriter`` on ``folder`` (``None``: only check the import), or a
+    clear ImportError without tensorboardX."""
+    try:
+        from tensorboardX import SummaryWriter
+    except ImportError as err:
+        raise ImportError(
+            "TensorBoard scalars need tensorboardX: pip install 'spacemarl[interop]'"
+        ) from err
+    return None if folder is None else SummaryWriter(logdir=str(folder))
+
+
 def write_tensorboard(runs: list[RunRecord], out: str | Path) -> list[Path]:
     """TensorBoard event files under ``out/<algorithm>/seed_<s>/``; returns the folders.
 
     Raises:
         ImportError: ``tensorboardX`` is not installed (``pip install 'spacemarl[interop]'``).
     """
-    try:
-        from tensorboardX import SummaryWriter
-    except ImportError as err:
-        raise ImportError(
-            "--format tensorboard needs tensorboardX: pip install 'spacemarl[interop]'"
-        ) from err
     folders: list[Path] = []
     for run in runs:
         for s in range(run.seeds):
             folder = Path(out) / run.algorithm / f"seed_{s}"
-            writer = SummaryWriter(logdir=str(folder))
+            writer = _summary_writer(folder)
             try:
                 for k in range(run.updates.size):
                     for metric, values in run.curves.items():
@@ -293,6 +299,57 @@ def write_tensorboard(runs: list[RunRecord], out: str | Path) -> list[Path]:
                 writer.close()
             folders.append(folder)
     return folders
+
+
+class TrainingTensorBoard:
+    """TensorBoard scalars written while a run trains (``spacemarl train --tensorboard``).
+
+    Called after every chunk with the run folder (whose ``metrics.json`` the pipeline has just
+    rewritten), it adds the learning-curve points completed since the last call to
+    ``out/<algorithm>/seed_<s>/`` — the same layout and tags as ``export --format
+    tensorboard``. Only whole ``log_every`` blocks are written (a block cut by a chunk boundary
+    waits for the next chunk, so no point is written twice with two values); how many points
+    are written is kept in ``out/written.json``, so a resumed run appends where the killed one
+    stopped.
+    """
+
+    MARKER = "written.json"
+
+    def __init__(self, out: str | Path) -> None:
+        """Args: out: the folder of the event files (made on the first call).
+
+        Raises:
+            ImportError: ``tensorboardX`` is not installed (refused before any training).
+        """
+        self.out = Path(out)
+        _summary_writer(None)  # the import check, before the run compiles
+
+    def __call__(self, run_dir: Path, done: int) -> None:
+        """Write the curve points of ``run_dir`` completed by update ``done``."""
+        run = read_run(run_dir)
+        spec = read_json(Path(run_dir) / "spec.json")
+        log_every, total = int(spec["log_every"]), int(spec["updates"])
+        complete = [
+            k
+            for k, end in enumerate(run.updates.tolist())
+            if end <= done and (end % log_every == 0 or end == total)
+        ]
+        marker = self.out / self.MARKER
+        written = int(read_json(marker)["points"]) if marker.is_file() else 0
+        new = [k for k in complete if k >= written]
+        if not new:
+            return
+        for s in range(run.seeds):
+            writer = _summary_writer(self.out / run.algorithm / f"seed_{s}")
+            try:
+                for k in new:
+                    for metric, values in run.curves.items():
+                        writer.add_scalar(
+                            f"curve/{metric}", float(values[s, k]), int(run.step_count[s, k])
+                        )
+            finally:
+                writer.close()
+        write_json_atomic(marker, {"points": new[-1] + 1})
 
 
 def export(folder: str | Path, fmt: str, out: str | Path | None = None) -> Path:

@@ -175,3 +175,62 @@ def test_cli_export(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["export", str(run), "--format", "csv", "--out", str(tmp_path / "m.csv")]) == 0
     assert (tmp_path / "m.csv").read_text().startswith(",".join(CSV_COLUMNS))
     assert main(["export", str(tmp_path / "nothing"), "--format", "csv"]) != 0
+
+
+def test_tensorboard_during_training_writes_each_whole_block_once(tmp_path: Path) -> None:
+    """Live scalars (``train --tensorboard``): a block cut by a chunk boundary waits for the next
+    chunk, a killed and resumed run appends where it stopped, and the scalars equal the final
+    ``metrics.json`` curves at the learner's env-step counts."""
+    from tensorboard_events import read_scalars
+
+    from spacemarl.export import TrainingTensorBoard
+    from spacemarl.pipeline import RunSpec, train
+
+    config = {"num_envs": 2, "trunk_sizes": (8,), "trunk_activations": ("tanh",)}
+    spec = RunSpec(
+        env_id="corridor-v0",
+        preset="team",
+        algo="a2c",
+        config=config,
+        seeds=2,
+        updates=6,
+        chunk=2,
+        log_every=3,
+    )
+    run_dir = tmp_path / "run"
+    calls: list[int] = []
+
+    def first(folder: Path, done: int) -> None:
+        calls.append(done)
+        TrainingTensorBoard(folder / "tensorboard")(folder, done)
+
+    # stopped after two chunks (updates 1–4): the block ending at 3 is whole, 4 is cut
+    train(spec, run_dir, progress=False, max_chunks=2, on_metrics=first)
+    assert calls == [2, 4]
+    tb = run_dir / "tensorboard"
+    first_curves = json.loads((run_dir / "metrics.json").read_text())["curves"]
+    assert first_curves["updates"] == [3, 4]
+    partial = read_scalars(tb / "a2c" / "seed_0")["curve/episode_return"]
+    assert [step for step, _ in partial] == [round(first_curves["learner"]["env_steps"][0][0])]
+    # a new process resumes: a fresh logger continues from the marker
+    train(spec, run_dir, progress=False, resume=True, on_metrics=TrainingTensorBoard(tb))
+    metrics = json.loads((run_dir / "metrics.json").read_text())["curves"]
+    assert metrics["updates"] == [3, 6]
+    for s in range(2):
+        scalars = read_scalars(tb / "a2c" / f"seed_{s}")
+        steps = np.rint(metrics["learner"]["env_steps"][s]).astype(int).tolist()
+        expected = [round(float(np.float32(v)), 6) for v in metrics["episodes"]["returns"][s]]
+        assert scalars["curve/episode_return"] == list(zip(steps, expected, strict=True))
+
+
+def test_cli_train_tensorboard(tmp_path: Path) -> None:
+    args = ["train", "--algo", "a2c", "--env", "corridor-v0", "--preset", "team"]
+    args += ["--num-envs", "2", "--trunk-sizes", "8", "--trunk-activations", "tanh"]
+    args += ["--seeds", "1", "--updates", "4", "--chunk", "2", "--eval-episodes", "1"]
+    assert main([*args, "--no-progress", "--tensorboard", "--out", str(tmp_path)]) == 0
+    (run_dir,) = tmp_path.iterdir()
+    from tensorboard_events import read_scalars
+
+    scalars = read_scalars(run_dir / "tensorboard" / "a2c" / "seed_0")
+    curves = json.loads((run_dir / "metrics.json").read_text())["curves"]
+    assert len(scalars["curve/episode_return"]) == len(curves["updates"]) >= 2

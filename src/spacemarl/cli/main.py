@@ -136,6 +136,11 @@ def _cmd_train(args: argparse.Namespace) -> int:
     if not args.resume:
         run_dir = new_run_dir(args.out, "")  # <out>/<timestamp>[-n]: never an earlier run's
     print(f"run folder: {run_dir}", flush=True)
+    live = None
+    if args.tensorboard:
+        from spacemarl.export import TrainingTensorBoard
+
+        live = TrainingTensorBoard(run_dir / "tensorboard")
     try:
         result = train(
             spec,
@@ -144,6 +149,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
             resume=bool(args.resume),
             checkpoint_every=args.checkpoint_every,
             max_chunks=args.max_chunks,
+            on_metrics=live,
         )
     except BaseException:
         # a run refused before it wrote anything (e.g. the memory check) leaves no folder
@@ -414,6 +420,12 @@ def _add_train_parser(sub: Any, algo: str) -> None:
         default=None,
         metavar="N",
         help="stop after N chunks (checkpointed); continue later with --resume RUN_DIR",
+    )
+    out.add_argument(
+        "--tensorboard",
+        action="store_true",
+        help="write TensorBoard scalars of the learning curves to RUN_DIR/tensorboard/ after "
+        "every chunk (needs tensorboardX: pip install 'spacemarl[interop]')",
     )
     out.add_argument("--no-progress", action="store_true", help="no progress bar")
     p_train.set_defaults(func=_cmd_train)

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -291,6 +292,7 @@ def train(
     max_chunks: int | None = None,
     description: str | None = None,
     available_memory: int | None = None,
+    on_metrics: Callable[[Path, int], None] | None = None,
 ) -> TrainResult:
     """Train ``spec``'s learner on its environment, every seed vmapped in one jitted call.
 
@@ -306,6 +308,8 @@ def train(
         description: the progress bar's label (default ``spec.label()``).
         available_memory: bytes the run may use (default: the device's limit, else the
             machine's RAM); a run estimated above it is refused before anything is allocated.
+        on_metrics: called as ``on_metrics(run_dir, done)`` after each chunk's
+            ``metrics.json`` is written (e.g. live TensorBoard scalars); needs ``run_dir``.
 
     Returns:
         The :class:`TrainResult` (``done < spec.updates`` only when ``max_chunks`` stopped it).
@@ -323,6 +327,8 @@ def train(
         check_int("train", "max_chunks", max_chunks, 1)
     if resume and run_dir is None:
         raise ValueError("train: resume=True needs a run_dir holding the checkpoint")
+    if on_metrics is not None and run_dir is None:
+        raise ValueError("train: on_metrics needs a run_dir (it reads the metrics written there)")
     folder = Path(run_dir) if run_dir is not None else None
     if folder is not None:
         check_writable_dir(folder, "run folder")  # before anything compiles
@@ -351,6 +357,8 @@ def train(
         merged = _concat(history)
         history[:] = [merged]
         write_metrics(folder, spec, merged, finished)
+        if on_metrics is not None:
+            on_metrics(folder, finished)
         last = finished >= spec.updates or chunks[0] == max_chunks
         if last or chunks[0] % checkpoint_every == 0:
             save_checked_pytree(
