@@ -262,16 +262,19 @@ def to_csv(runs: list[RunRecord]) -> str:
     return buffer.getvalue()
 
 
-def _summary_writer(folder: Path | None) -> Any:
+def _summary_writer(folder: Path | None, suffix: str = "") -> Any:
     """A tensorboardX ``SummaryWriter`` on ``folder`` (``None``: only check the import), or a
-    clear ImportError without tensorboardX."""
+    clear ImportError without tensorboardX. ``suffix`` ends the event file's name (its name
+    otherwise has a one-second timestamp, so two writers in one second would share a file)."""
     try:
         from tensorboardX import SummaryWriter
     except ImportError as err:
         raise ImportError(
             "TensorBoard scalars need tensorboardX: pip install 'spacemarl[interop]'"
         ) from err
-    return None if folder is None else SummaryWriter(logdir=str(folder))
+    if folder is None:
+        return None
+    return SummaryWriter(logdir=str(folder), filename_suffix=suffix)
 
 
 def write_tensorboard(runs: list[RunRecord], out: str | Path) -> list[Path]:
@@ -340,7 +343,7 @@ class TrainingTensorBoard:
         if not new:
             return
         for s in range(run.seeds):
-            writer = _summary_writer(self.out / run.algorithm / f"seed_{s}")
+            writer = _summary_writer(self.out / run.algorithm / f"seed_{s}", f".{new[0]}")
             try:
                 for k in new:
                     for metric, values in run.curves.items():
