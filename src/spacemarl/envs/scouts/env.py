@@ -311,10 +311,12 @@ class ScoutsEnv(MultiAgentEnv[ScoutsState, ScoutsParams]):
         p_near = padded[order]  # (N, 3, 2)
         frontier = frontier_cells(state.checked, state.concentration).reshape(-1)
         centres = jnp.asarray(self._centres)
-        d_cells = jnp.linalg.norm(centres[None] - xy[:, None], axis=-1)  # (N, G·G)
-        d_cells = jnp.where(frontier[None], d_cells, jnp.inf)
-        best = jnp.argmin(d_cells, axis=-1)
-        d_front = jnp.min(d_cells, axis=-1)
+        # squared distances to every cell (a square root only for the nearest: this is the
+        # step's largest array)
+        d2_cells = jnp.sum((centres[None] - xy[:, None]) ** 2, axis=-1)  # (N, G·G)
+        d2_cells = jnp.where(frontier[None], d2_cells, jnp.inf)
+        best = jnp.argmin(d2_cells, axis=-1)
+        d_front = jnp.sqrt(jnp.min(d2_cells, axis=-1))
         points = jnp.concatenate([p_near, centres[best][:, None]], axis=1)
         distance = jnp.concatenate([d_near, d_front[:, None]], axis=1)
         return points, jnp.isfinite(distance), distance

@@ -73,8 +73,12 @@ def cluster_field(
     v = -rel[..., 0] * sin + rel[..., 1] * cos
     q = (u / lobe_sigmas[..., 0:1]) ** 2 + (v / lobe_sigmas[..., 1:2]) ** 2  # (C, L, P)
     log_w = jnp.where(lobe_weights > 0, jnp.log(jnp.maximum(lobe_weights, 1e-30)), -jnp.inf)
-    log_c = jax.nn.logsumexp(log_w[..., None] - 0.5 * q, axis=1)  # (C, P)
-    rel_c = jnp.exp(log_c - jnp.max(log_c, axis=-1, keepdims=True))  # peak cell: 1
+    e = log_w[..., None] - 0.5 * q  # (C, L, P) log of each lobe's value
+    # shift each cluster by its largest lobe value before exp: the peak cell then sums to at
+    # least 1 (no underflow, even for a lobe far narrower than a cell)
+    shift = jnp.max(e, axis=(1, 2), keepdims=True)
+    total = jnp.sum(jnp.exp(e - shift), axis=1)  # (C, P)
+    rel_c = total / jnp.max(total, axis=-1, keepdims=True)  # peak cell: 1
     rel_c = jnp.where(rel_c >= CUT, rel_c, 0.0)
     return (peaks[:, None] * rel_c).reshape(-1, grid_size, grid_size).astype(jnp.float32)
 
