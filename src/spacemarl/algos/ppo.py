@@ -422,10 +422,14 @@ class PPO(Algorithm[PPOState]):
 
     def memory_bytes(self, n_seeds: int = 1) -> int:
         """Bytes of one rollout's storage for ``n_seeds`` runs (PPO keeps no replay)."""
-        actor = jax.eval_shape(self.actor.init, jax.random.PRNGKey(0))
-        critic = jax.eval_shape(self.critic.init, jax.random.PRNGKey(0))
+
+        def sample(ts: TimeStep, key: Array, carry: Any) -> tuple[Array, Any, Any]:
+            # parameters made inside the (shape-only) trace: flax cannot apply shape structs
+            actor, critic = self.actor.init(key), self.critic.init(key)
+            return self.sampler(actor, critic)(ts, key, carry)
+
         return self.collector.rollout_bytes(
-            self.sampler(actor, critic),
+            sample,
             self.env.default_params(),
             self.config.rollout_length,
             self.init_carry(),
