@@ -19,6 +19,7 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
+from spacemarl.algos.common.initializers import orthogonal
 from spacemarl.core.spaces import Box, Discrete, Space
 
 Array = jax.Array
@@ -141,6 +142,8 @@ class ActorCritic(nn.Module):
         """``x (…, in_dim)`` → ``logits (…, n_actions)``, ``value (…)``."""
         for width, name in zip(self.trunk_sizes, self.trunk_activations, strict=True):
             x = ACTIVATIONS[name](nn.Dense(width)(x))
+        # jax's LAPACK-backed initialiser kept here so A2C's numbers stay bit-identical: one QR
+        # per program cannot deadlock (see algos/common/initializers.py)
         logits = nn.Dense(self.n_actions, kernel_init=nn.initializers.orthogonal(0.01))(x)
         value = nn.Dense(1)(x)[..., 0]
         return logits, value
@@ -183,15 +186,11 @@ class OrthoMLP(nn.Module):
         act = ACTIVATIONS[self.activation]
         zeros = nn.initializers.zeros_init()
         for width in self.hidden_sizes:
-            x = nn.Dense(
-                width, kernel_init=nn.initializers.orthogonal(self.hidden_gain), bias_init=zeros
-            )(x)
+            x = nn.Dense(width, kernel_init=orthogonal(self.hidden_gain), bias_init=zeros)(x)
             if self.layer_norm:
                 x = nn.LayerNorm()(x)
             x = act(x)
-        return nn.Dense(
-            self.out_dim, kernel_init=nn.initializers.orthogonal(self.final_gain), bias_init=zeros
-        )(x)
+        return nn.Dense(self.out_dim, kernel_init=orthogonal(self.final_gain), bias_init=zeros)(x)
 
 
 class ValueMLP(nn.Module):

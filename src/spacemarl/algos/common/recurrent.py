@@ -28,6 +28,7 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
+from spacemarl.algos.common.initializers import orthogonal
 from spacemarl.algos.common.networks import ACTIVATIONS, SQRT2
 from spacemarl.core.params import check_int
 
@@ -49,7 +50,8 @@ class ResetGRU(nn.Module):
     ``(carry (…, H), out (…, H))`` (``out`` is the new carry).
 
     The carry is zeroed where ``reset`` is True *before* the step, so the step behaves as the
-    first of an episode. Kernels: flax's GRU defaults (orthogonal recurrent, Lecun-normal input).
+    first of an episode. Kernels: flax's GRU defaults (Lecun-normal input, orthogonal
+    recurrent), the orthogonal one from :mod:`spacemarl.algos.common.initializers` (no LAPACK).
 
     Attributes:
         hidden_size: ``H``.
@@ -65,7 +67,9 @@ class ResetGRU(nn.Module):
                 f"ResetGRU: carry has width {carry.shape[-1]}, hidden_size is {self.hidden_size}"
             )
         carry = _reset_carry(carry, reset)
-        carry, out = nn.GRUCell(self.hidden_size, name="cell")(carry, x)
+        carry, out = nn.GRUCell(self.hidden_size, recurrent_kernel_init=orthogonal(), name="cell")(
+            carry, x
+        )
         return carry, out
 
 
@@ -102,7 +106,7 @@ class RecurrentNetwork(nn.Module):
             x = act(
                 nn.Dense(
                     width,
-                    kernel_init=nn.initializers.orthogonal(SQRT2),
+                    kernel_init=orthogonal(SQRT2),
                     bias_init=nn.initializers.zeros_init(),
                 )(x)
             )
