@@ -3,6 +3,8 @@ in a vmapped network init (jaxlib's batched QR deadlocked XLA's CPU pool on 2 co
 
 from __future__ import annotations
 
+from typing import Any
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -38,7 +40,7 @@ def test_orthonormal_columns_against_numpy_qr() -> None:
 LAPACK_QR = {"qr", "geqrf", "geqp3", "householder_product", "orgqr"}
 
 
-def _primitives(jaxpr: jax.extend.core.Jaxpr) -> set[str]:
+def _primitives(jaxpr: Any) -> set[str]:
     names: set[str] = set()
     for eqn in jaxpr.eqns:
         names.add(eqn.primitive.name)
