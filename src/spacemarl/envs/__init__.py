@@ -118,7 +118,6 @@ register(
 )
 
 
-
 def _scouts_frame(env: Any, params: Any, states: Sequence[Any]) -> Any:
     """The scouts renderer (the field with the tracks so far, beside the team's map),
     imported on first use like the rover's."""
