@@ -1,7 +1,7 @@
 """PPO / IPPO / MAPPO: advantages and targets by hand (time-outs, deaths, value and advantage
 normalisation), death masking, the first update's ratio of 1 (MLP, GRU, continuous), shared vs
 per-agent parameters, the initialisation, the linear learning-rate decay, the protocol for the
-GRU policy and the command line."""
+GRU policy, MAPPO beating IPPO on hidden-offset-v0 and the command line."""
 
 from __future__ import annotations
 
@@ -18,7 +18,9 @@ import spacemarl.envs  # noqa: F401  (registers the environments)
 from spacemarl.algos import algorithm_spec, make_algorithm
 from spacemarl.algos.check import check_algorithm
 from spacemarl.algos.common.collector import Transition, tree_nbytes
+from spacemarl.algos.common.evaluation import evaluate
 from spacemarl.algos.ppo import MAPPO, PPO, PPOConfig, PPOExtras
+from spacemarl.analysis.stats import paired_difference
 from spacemarl.core import make
 
 KEY = jax.random.PRNGKey(0)
@@ -279,6 +281,38 @@ def test_gru_policy_passes_check_algorithm() -> None:
     assert algo.init_carry().shape == (2, 8)
     report = check_algorithm(algo, updates=4, requirements=False)
     assert report is not None
+
+
+# -- MAPPO's centralised critic on hidden-offset-v0 ----------------------------------------------
+# Pre-registered: paired seeds (the same key gives both learners the same environment draws),
+# the same config, the stochastic policies' objective (mean share of right actions) after the
+# budget; MAPPO − IPPO must have a 95 % bootstrap interval above zero.
+COMPARISON: dict[str, Any] = {"num_envs": 8, "rollout_length": 8}  # default networks
+COMPARISON_UPDATES = 40
+COMPARISON_SEEDS = 8
+
+
+def _objective(name: str) -> np.ndarray:
+    env, params = make("hidden-offset-v0")
+    algo = make_algorithm(name, env, COMPARISON)
+    keys = jax.random.split(jax.random.PRNGKey(0), COMPARISON_SEEDS)
+    states, _ = jax.jit(jax.vmap(lambda k: algo.run(algo.init(k, params), COMPARISON_UPDATES)))(
+        keys
+    )
+    eval_keys = jax.random.split(jax.random.PRNGKey(999), 64)
+
+    def score(state: Any) -> jax.Array:
+        result = evaluate(env, params, algo.policy(state, False), eval_keys, algo.init_carry())
+        return jnp.mean(result.info.objective)
+
+    return np.asarray(jax.jit(jax.vmap(score))(states))
+
+
+def test_mappo_beats_ippo_where_only_the_global_state_shows_the_offset() -> None:
+    mappo, ippo = _objective("mappo"), _objective("ippo")
+    diff = paired_difference(mappo, ippo, seed=0)
+    print(f"hidden-offset: MAPPO {mappo.mean():.3f}, IPPO {ippo.mean():.3f}, {diff}")
+    assert diff.low > 0.0, (mappo, ippo, diff)
 
 
 # -- the command line ----------------------------------------------------------------------------
