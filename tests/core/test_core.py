@@ -857,3 +857,18 @@ def test_check_env_needs_a_flat_box_for_entities():
 
     with pytest.raises(EnvCheckError, match="observation_entities needs a flat Box observation"):
         check_env(Grid(n=3), ToyParams())
+
+
+def test_split_settings_sorts_overrides_and_names_unknown_ones() -> None:
+    from spacemarl.core.params import split_settings
+
+    env_kwargs, param_kwargs = split_settings(
+        "demo", {"a": 1, "x": 2.0, "b": 3}, ("a", "b"), ("x", "y")
+    )
+    assert env_kwargs == {"a": 1, "b": 3} and param_kwargs == {"x": 2.0}
+    with pytest.raises(
+        ValueError,
+        match=r"demo: unknown setting 'z'; constructor arguments \('a',\), parameters \('x',\) "
+        r"\(and coverage\)",
+    ):
+        split_settings("demo", {"z": 0}, ("a",), ("x",), also="coverage")

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import jax
@@ -250,3 +250,39 @@ def field_docs(cls: type) -> dict[str, tuple[str, Any, str]]:
             default = None
         out[field.name] = (field.metadata["doc"], default, describe_range(dict(field.metadata)))
     return out
+
+
+def split_settings(
+    env_name: str,
+    overrides: Mapping[str, Any],
+    constructor_args: Sequence[str],
+    param_fields: Sequence[str],
+    also: str = "",
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Split a factory's ``overrides`` into constructor arguments and parameter fields (the one
+    rule every environment factory follows).
+
+    Args:
+        env_name: the name the error message starts with.
+        overrides: setting name → value.
+        constructor_args: the constructor's (static) settings.
+        param_fields: the parameter dataclass's fields.
+        also: names of further settings the factory accepts itself, for the message.
+
+    Raises:
+        ValueError: an unknown setting, listing both kinds (and ``also``).
+    """
+    env_kwargs: dict[str, Any] = {}
+    param_kwargs: dict[str, Any] = {}
+    for name, value in overrides.items():
+        if name in constructor_args:
+            env_kwargs[name] = value
+        elif name in param_fields:
+            param_kwargs[name] = value
+        else:
+            extra = f" (and {also})" if also else ""
+            raise ValueError(
+                f"{env_name}: unknown setting {name!r}; constructor arguments "
+                f"{tuple(constructor_args)}, parameters {tuple(param_fields)}{extra}"
+            )
+    return env_kwargs, param_kwargs

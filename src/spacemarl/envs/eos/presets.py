@@ -6,7 +6,7 @@ import dataclasses
 import inspect
 from typing import Any
 
-from spacemarl.core.params import check_value
+from spacemarl.core.params import check_value, split_settings
 from spacemarl.envs.eos.env import EOSEnv, EOSParams, derive_max_steps
 
 PRESETS: tuple[str, ...] = (
@@ -105,16 +105,11 @@ def make_eos(preset: str = "single", **overrides: Any) -> tuple[EOSEnv, EOSParam
                 f"eos: coverage = {coverage!r} is not allowed; expected one of {tuple(COVERAGE)}"
             )
         param_kwargs["min_coverage"], param_kwargs["max_coverage"] = COVERAGE[coverage]
-    for name, value in overrides.items():
-        if name in CONSTRUCTOR_ARGS:
-            env_kwargs[name] = value
-        elif name in PARAM_FIELDS:
-            param_kwargs[name] = value
-        else:
-            raise ValueError(
-                f"eos: unknown setting {name!r}; constructor arguments {CONSTRUCTOR_ARGS}, "
-                f"parameters {PARAM_FIELDS} (and coverage)"
-            )
+    extra_env, extra_params = split_settings(
+        "eos", overrides, CONSTRUCTOR_ARGS, PARAM_FIELDS, also="coverage"
+    )
+    env_kwargs.update(extra_env)
+    param_kwargs.update(extra_params)
     factor: Any = param_kwargs.get("capture_cap_factor")
     number = isinstance(factor, int | float) and not isinstance(factor, bool)
     if number:  # its declared range first: the time limit derived from it must be computable

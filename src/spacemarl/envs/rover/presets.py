@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from spacemarl.core.params import split_settings
 from spacemarl.envs.rover.env import RoverEnv, RoverParams
 
 PRESETS: tuple[str, ...] = ("paper-fig4", "random", "coupled")
@@ -75,15 +76,8 @@ def make_rover(preset: str = "paper-fig4", **overrides: Any) -> tuple[RoverEnv, 
     Changing ``n_pois`` of a fixed-layout preset needs new ``poi_positions``/``poi_values``.
     """
     env_kwargs, param_kwargs = preset_settings(preset)
-    for name, value in overrides.items():
-        if name in CONSTRUCTOR_ARGS:
-            env_kwargs[name] = value
-        elif name in PARAM_FIELDS:
-            param_kwargs[name] = value
-        else:
-            raise ValueError(
-                f"rover: unknown setting {name!r}; constructor arguments {CONSTRUCTOR_ARGS}, "
-                f"parameters {PARAM_FIELDS}"
-            )
+    extra_env, extra_params = split_settings("rover", overrides, CONSTRUCTOR_ARGS, PARAM_FIELDS)
+    env_kwargs.update(extra_env)
+    param_kwargs.update(extra_params)
     env = RoverEnv(**env_kwargs)
     return env, env.make_params(**param_kwargs)

@@ -6,6 +6,7 @@ import dataclasses
 import inspect
 from typing import Any
 
+from spacemarl.core.params import split_settings
 from spacemarl.envs.ship_tracking.env import ShipTrackingEnv, ShipTrackingParams
 
 PRESETS: tuple[str, ...] = ("exp1", "exp2")
@@ -37,15 +38,10 @@ def make_ship_tracking(
         ValueError: an unknown preset or setting (the message lists both kinds of names).
     """
     env_kwargs, param_kwargs = preset_settings(preset)
-    for name, value in overrides.items():
-        if name in CONSTRUCTOR_ARGS:
-            env_kwargs[name] = value
-        elif name in PARAM_FIELDS:
-            param_kwargs[name] = value
-        else:
-            raise ValueError(
-                f"ship-tracking: unknown setting {name!r}; constructor arguments "
-                f"{CONSTRUCTOR_ARGS}, parameters {PARAM_FIELDS}"
-            )
+    extra_env, extra_params = split_settings(
+        "ship-tracking", overrides, CONSTRUCTOR_ARGS, PARAM_FIELDS
+    )
+    env_kwargs.update(extra_env)
+    param_kwargs.update(extra_params)
     env = ShipTrackingEnv(**env_kwargs)
     return env, env.make_params(**param_kwargs)

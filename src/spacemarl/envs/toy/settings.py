@@ -6,6 +6,7 @@ import dataclasses
 from collections.abc import Mapping
 from typing import Any, TypeVar
 
+from spacemarl.core.params import split_settings as core_split_settings
 from spacemarl.core.params import validate_fields
 
 P = TypeVar("P")
@@ -17,24 +18,13 @@ def split_settings(
     constructor_args: tuple[str, ...],
     params_class: type[Any],
 ) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Split a factory's ``overrides`` into constructor arguments and parameter fields.
+    """Split a factory's ``overrides`` into constructor arguments and parameter fields
+    (:func:`spacemarl.core.params.split_settings` with ``params_class``'s sorted fields).
 
     Raises ``ValueError`` naming an unknown setting and listing both kinds.
     """
     fields = tuple(sorted(f.name for f in dataclasses.fields(params_class)))
-    env_kwargs: dict[str, Any] = {}
-    param_kwargs: dict[str, Any] = {}
-    for name, value in overrides.items():
-        if name in constructor_args:
-            env_kwargs[name] = value
-        elif name in fields:
-            param_kwargs[name] = value
-        else:
-            raise ValueError(
-                f"{env_name}: unknown setting {name!r}; constructor arguments "
-                f"{constructor_args}, parameters {fields}"
-            )
-    return env_kwargs, param_kwargs
+    return core_split_settings(env_name, overrides, constructor_args, fields)
 
 
 def build_params(params_class: type[P], fields: Mapping[str, Any]) -> P:
