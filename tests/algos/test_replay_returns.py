@@ -347,7 +347,7 @@ class _Example:
 @pytest.mark.parametrize(
     ("field", "value", "message"),
     [
-        ("count", 2.0, r"_Example\.count = 2\.0 must be an integer in \[1, inf\]"),
+        ("count", 2.0, r"_Example\.count = 2\.0 must be an integer in \[1, inf\)"),
         ("count", True, r"_Example\.count = True must be an integer"),
         ("rate", 1.5, r"_Example\.rate = 1\.5 is out of range; allowed \[0, 1\]"),
         ("rate", "x", r"_Example\.rate = 'x' must be a number"),

@@ -58,6 +58,19 @@ ALLOWED_WARNINGS = (
 # settings under which no episode can end by termination within max_cycles_test's 4 cycles:
 # the corridor's goal (its last cell) is then 9 cells away, more than 4 dashes of 2 cells
 MAX_CYCLES_SETTINGS: dict[str, dict[str, Any]] = {"corridor-v0": {"length": 2 * MAX_CYCLES + 2}}
+# environments whose time limit is derived from other settings rather than a max_steps: the
+# settings that give a limit of `cycles` decisions (scouts: ticks per decision × decisions, on
+# the default field, where 4 decisions cannot check every resource cell)
+DERIVED_HORIZON: dict[str, Any] = {
+    "scouts-v0": lambda cycles: {"episode_ticks": 4 * cycles, "ticks_per_decision": 4},
+}
+
+
+def _horizon(env_id: str, cycles: int) -> dict[str, Any]:
+    """The settings that end ``env_id``'s episodes after ``cycles`` steps."""
+    if env_id in DERIVED_HORIZON:
+        return dict(DERIVED_HORIZON[env_id](cycles))
+    return {"max_steps": cycles}
 
 
 def _adapter(env_id: str, **options: Any) -> SpacemarlParallelEnv:
@@ -138,7 +151,7 @@ def test_state(env_id: str) -> None:
 
 def _time_limited(env_id: str) -> bool:
     try:
-        make(env_id, max_steps=MAX_CYCLES)
+        make(env_id, **_horizon(env_id, MAX_CYCLES))
     except ValueError as err:
         if "unknown setting 'max_steps'" in str(err):
             return False
@@ -154,7 +167,7 @@ def test_max_cycles(env_id: str) -> None:
     settings = {**SMALL.get(env_id, {}), **MAX_CYCLES_SETTINGS.get(env_id, {})}
 
     def parallel_env(max_cycles: int) -> SpacemarlParallelEnv:
-        return make_parallel_env(env_id, **{**settings, "max_steps": max_cycles})
+        return make_parallel_env(env_id, **{**settings, **_horizon(env_id, max_cycles)})
 
     module = types.SimpleNamespace(
         parallel_env=parallel_env,
