@@ -33,6 +33,21 @@ from spacemarl.core.types import TimeStep
 Array = jax.Array
 
 
+def agent_specific_state(own: Array, shared: Array) -> Array:
+    """The agent-specific global state MAPPO-style critics read: row ``i`` is agent ``i``'s
+    own features followed by the features every row shares.
+
+    Args:
+        own: ``(N, d)`` per-agent features.
+        shared: ``(s,)`` team-level features.
+
+    Returns:
+        ``(N, d + s) float32``.
+    """
+    rows = jnp.broadcast_to(shared, (own.shape[0], shared.shape[0]))
+    return jnp.concatenate([own, rows], axis=-1).astype(jnp.float32)
+
+
 class HasTime(Protocol):
     """Every environment state carries ``time: () int32``, the steps taken in this episode."""
 

@@ -27,7 +27,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from spacemarl.core.env import MultiAgentEnv
+from spacemarl.core.env import MultiAgentEnv, agent_specific_state
 from spacemarl.core.faults import FaultParams, corrupt_readings, still_alive
 from spacemarl.core.params import check_choice, check_int, param, validate_fields
 from spacemarl.core.spaces import Box, Discrete, ObservationEntities
@@ -759,9 +759,7 @@ class EOSEnv(MultiAgentEnv[EOSState, EOSParams]):
         shared = jnp.concatenate(
             [jnp.stack([free, where, g, alive], axis=-1).reshape(-1), state.targets]
         )
-        return jnp.concatenate(
-            [own, jnp.broadcast_to(shared, (self.num_agents, shared.shape[0]))], axis=-1
-        ).astype(jnp.float32)
+        return agent_specific_state(own, shared)
 
     def render(self, state: EOSState, params: EOSParams) -> Any:
         """RGB frame ``(H, W, 3) uint8`` of ``state``."""

@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from spacemarl.core.env import MultiAgentEnv
+from spacemarl.core.env import MultiAgentEnv, agent_specific_state
 from spacemarl.core.faults import FaultParams, corrupt_readings, still_alive
 from spacemarl.core.params import check_choice, check_int, param, validate_fields
 from spacemarl.core.spaces import Box
@@ -431,9 +431,7 @@ class RoverEnv(MultiAgentEnv[RoverState, RoverParams]):
         )  # (N, 5)
         pois = jnp.concatenate([state.poi_positions / scale, state.poi_values[:, None]], -1)
         shared = jnp.concatenate([pose.reshape(-1), pois.reshape(-1)])
-        return jnp.concatenate(
-            [pose, jnp.broadcast_to(shared, (self.num_agents, shared.shape[0]))], axis=-1
-        ).astype(jnp.float32)
+        return agent_specific_state(pose, shared)
 
     # -- the credit hook -------------------------------------------------------------------
     def summary(

@@ -32,7 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from spacemarl.core.env import MultiAgentEnv
+from spacemarl.core.env import MultiAgentEnv, agent_specific_state
 from spacemarl.core.faults import FaultParams, corrupt_readings, sample_faults, still_alive
 from spacemarl.core.params import check_choice, check_int, param, validate_fields
 from spacemarl.core.spaces import Box, Discrete, ObservationEntities
@@ -640,8 +640,7 @@ class ShipTrackingEnv(MultiAgentEnv[ShipTrackingState, ShipTrackingParams]):
                 per_sat.reshape(-1),
             ]
         )
-        rows = jnp.broadcast_to(shared, (self.num_agents, shared.shape[0]))
-        return jnp.concatenate([per_sat, rows], axis=-1).astype(jnp.float32)
+        return agent_specific_state(per_sat, shared)
 
     def team_state(self, global_state: Array, params: ShipTrackingParams) -> Array:
         """``(8 + 6N,) float32``: the shared part of the rows (every row repeats it)."""

@@ -35,7 +35,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from spacemarl.core.env import MultiAgentEnv
+from spacemarl.core.env import MultiAgentEnv, agent_specific_state
 from spacemarl.core.params import check_int, param
 from spacemarl.core.spaces import Box, Discrete
 from spacemarl.core.types import TimeStep
@@ -148,10 +148,7 @@ class HiddenOffsetEnv(MultiAgentEnv[HiddenOffsetState, HiddenOffsetParams]):
         del params
         all_cues = jnp.reshape(jax.nn.one_hot(state.cues, self.n_cues, dtype=jnp.float32), (-1,))
         shared = jnp.concatenate([all_cues, state.offset[None]])
-        return jnp.concatenate(
-            [self._obs(state), jnp.broadcast_to(shared, (self.num_agents, shared.shape[0]))],
-            axis=-1,
-        )
+        return agent_specific_state(self._obs(state), shared)
 
     def team_state(self, global_state: Array, params: HiddenOffsetParams) -> Array:
         """``(num_agents · n_cues + 2,)``: the time, every cue and the offset."""
