@@ -176,3 +176,56 @@ def test_an_analysis_must_return_unique_claims_and_real_figures(tmp_path: Path) 
         run_reproduction(toy(tmp_path, repeated), "smoke", tmp_path / "runs", progress=False)
     with pytest.raises(ValueError, match="figure 'nothing'"):
         run_reproduction(toy(tmp_path, missing), "smoke", tmp_path / "runs", progress=False)
+
+
+def tolerant_analyse(results: ResultsByKey, size: ToySize, run_dir: Path) -> Analysis:
+    """Claims over the finished cells only; a claim whose cells did not run says so."""
+    keys = [f"x={x}" for x in size.xs]
+    done = [k for k in keys if k in results]
+    squares = np.array([results[k]["square"] for k in done], np.float64)
+    claim = (
+        Claim.level(squares, "x² < 100", "squares", quantity="x²", rule=Rule.below(100.0))
+        if len(done) == len(keys)
+        else Claim.not_run("x² < 100", "squares", rule=Rule.below(100.0))
+    )
+    return Analysis([claim], {}, [Section("Done", [", ".join(done)])])
+
+
+def test_a_cells_selection_runs_only_its_cells_and_resume_runs_the_rest(tmp_path: Path) -> None:
+    repro = toy(tmp_path, tolerant_analyse)
+    part = run_reproduction(repro, "quick", tmp_path / "runs", progress=False, cells=["x=[24]"])
+    assert part.cells_run == ["x=2", "x=4"] and part.cells_not_run == ["x=3"]
+    assert calls(tmp_path / "calls", "x=3") == 0
+    assert sorted(part.results) == ["x=2", "x=4"]
+    assert part.claims[0].verdict == "not run"
+    report = part.report.read_text()
+    assert "**1 cells not run**" in report and ": x=3" in report
+    config = json.loads((part.run_dir / "config.json").read_text())
+    assert [c["key"] for c in config["cells"]] == ["x=2", "x=3", "x=4"]  # the whole size
+    # a second selection into the same folder loads what was finished and runs only x=3
+    rest = run_reproduction(repro, "quick", run_dir=part.run_dir, progress=False, cells=["x=3"])
+    assert rest.cells_run == ["x=3"] and rest.cells_skipped == ["x=2", "x=4"]
+    assert rest.cells_not_run == [] and rest.claims[0].holds
+    assert [calls(tmp_path / "calls", k) for k in ("x=2", "x=3", "x=4")] == [1, 1, 1]
+    assert "cells not run" not in rest.report.read_text()
+
+
+def test_a_bad_cells_selection_is_refused_before_anything_runs(tmp_path: Path) -> None:
+    repro = toy(tmp_path, tolerant_analyse)
+    with pytest.raises(ValueError, match=r"pattern 'y=\*' matches none of this size's cells: x=2"):
+        run_reproduction(repro, "quick", tmp_path / "runs", cells=["x=2", "y=*"])
+    with pytest.raises(ValueError, match="expected a non-empty list"):
+        run_reproduction(repro, "quick", tmp_path / "runs", cells=[])
+    with pytest.raises(ValueError, match="expected a non-empty list"):
+        run_reproduction(repro, "quick", tmp_path / "runs", cells="x=2")  # type: ignore[arg-type]
+    assert not (tmp_path / "runs").exists() and not (tmp_path / "calls").exists()
+
+
+def test_an_analysis_that_needs_a_left_out_cell_says_how_to_finish(tmp_path: Path) -> None:
+    repro = toy(tmp_path)  # toy_analyse reads every cell
+    with pytest.raises(ValueError, match=r"needs cell 'x=3' that this call did not run.*--resume"):
+        run_reproduction(repro, "quick", tmp_path / "runs", progress=False, cells=["x=2"])
+    (run_dir,) = (tmp_path / "runs" / "toy").iterdir()
+    assert (run_dir / "results" / "x=2.json").is_file()  # the finished cell is kept
+    whole = run_reproduction(repro, "quick", run_dir=run_dir, progress=False)
+    assert whole.cells_run == ["x=3", "x=4"] and whole.cells_skipped == ["x=2"]

@@ -277,11 +277,16 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
             workers=args.workers,
             progress=not args.no_progress,
             command=sys.argv,
+            cells=args.cells,
         )
         print(f"report: {done.report}")
+        if done.cells_not_run:
+            print(f"{len(done.cells_not_run)} cells not run (--cells); continue with --resume")
         print("\n".join(claims_markdown(done.claims)))
         return 0
     module = entry  # not yet on the framework: the module's own run()
+    if args.cells is not None:
+        raise ValueError(f"reproduce: {args.name} is not on the framework yet; no --cells")
     if args.resume is not None:
         raise ValueError(f"reproduce: {args.name} is not on the framework yet; no --resume")
     placement: dict[str, Any] = {}
@@ -551,6 +556,14 @@ def build_parser(algo: str | None = None) -> argparse.ArgumentParser:
         metavar="RUN_DIR",
         help="continue the run folder RUN_DIR (same reproduction and size): its finished cells "
         "are loaded, the rest run",
+    )
+    p_rep.add_argument(
+        "--cells",
+        action="append",
+        default=None,
+        metavar="PATTERN",
+        help="run only the cells whose key matches PATTERN (fnmatch, e.g. 'direct-*-mappo'; "
+        "repeatable); the report names the cells left out, --resume runs them later",
     )
     p_rep.set_defaults(func=_cmd_reproduce)
 

@@ -24,6 +24,7 @@ framework.md`` describes the contract.
 from __future__ import annotations
 
 import dataclasses
+import fnmatch
 import json
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -113,6 +114,8 @@ class ReproductionOutcome:
         cells_run: keys of the cells this call ran.
         cells_skipped: keys of the cells finished by an earlier call into the same folder.
         elapsed: wall-clock seconds of the cells this call ran.
+        cells_not_run: keys of the size's cells that are unfinished because ``cells=``
+            selected others (empty for a whole run).
     """
 
     run_dir: Path
@@ -123,6 +126,7 @@ class ReproductionOutcome:
     cells_run: list[str]
     cells_skipped: list[str]
     elapsed: float
+    cells_not_run: list[str] = field(default_factory=list)
 
     @property
     def report(self) -> Path:
@@ -147,6 +151,7 @@ def run_reproduction(
     workers: int | None = None,
     progress: bool = True,
     command: list[str] | None = None,
+    cells: Sequence[str] | None = None,
 ) -> ReproductionOutcome:
     """Run ``reproduction`` at ``size`` and write its report folder.
 
@@ -160,14 +165,20 @@ def run_reproduction(
         workers: pool / Ray workers (default: the usable cores).
         progress: draw a progress bar over the cells.
         command: the command line for the provenance (default ``sys.argv``).
+        cells: run only the cells whose key matches one of these ``fnmatch`` patterns (e.g.
+            ``["direct-*-mappo"]``); ``None`` runs every cell. ``config.json`` still lists every
+            cell of the size, the analysis gets the finished cells' results only (its claims
+            over unfinished cells report them as not run), the report names the cells left out,
+            and ``run_dir=`` later runs the rest.
 
     Returns:
         :class:`ReproductionOutcome`.
 
     Raises:
         ValueError: an unknown size or backend (before anything runs), a ``run_dir`` that holds
-            another reproduction or size, an analysis whose claims repeat or whose figures are
-            missing.
+            another reproduction or size, a ``cells`` pattern that matches no cell, an analysis
+            whose claims repeat or whose figures are missing, or an analysis that needs a cell
+            the ``cells`` selection left out.
     """
     name = reproduction.name
     # everything that can be refused is refused before a folder is made or written
@@ -180,6 +191,8 @@ def run_reproduction(
             f"{name}: run_dir {run_dir} holds no config.json; it is not a run folder to continue"
         )
     check_writable_dir(run_dir if run_dir is not None else out_root, f"{name}: output folder")
+    if cells is not None and size in reproduction.sizes:  # a bad pattern makes no folder
+        select_cells(name, list(reproduction.cells(reproduction.sizes[size])), cells)
     size_value, folder, info = begin_run(
         name,
         reproduction.sizes,
@@ -189,7 +202,8 @@ def run_reproduction(
         command=command,
         backend=backend,
     )
-    cells = list(reproduction.cells(size_value))
+    every_cell = list(reproduction.cells(size_value))
+    selected = select_cells(name, every_cell, cells)
     settings = size_settings(size_value)
     config_path = folder / "config.json"
     earlier: list[Any] = []
@@ -213,21 +227,34 @@ def run_reproduction(
         "settings": settings,
         "backend": backend,
         "workers": workers,
-        "cells": [cell.to_json() for cell in cells],
+        "cells": [cell.to_json() for cell in every_cell],
         "provenance": info,
         "earlier_provenance": earlier,
     }
     write_text_atomic(config_path, json.dumps(config, indent=2))
 
-    skipped = [cell.key for cell in cells if load_result(folder, cell) is not None]
-    started = time.perf_counter()
-    results = run_grid(cells, folder, backend=backend, workers=workers, progress=progress)
-    elapsed = time.perf_counter() - started
+    skipped = [cell.key for cell in every_cell if load_result(folder, cell) is not None]
     finished_before = set(skipped)
-    ran = [cell.key for cell in cells if cell.key not in finished_before]
+    # a selection runs its cells; whatever an earlier call finished is loaded all the same
+    to_place = [c for c in every_cell if c.key in selected or c.key in finished_before]
+    placed = {c.key for c in to_place}
+    not_run = [c.key for c in every_cell if c.key not in placed]
+    started = time.perf_counter()
+    results = run_grid(to_place, folder, backend=backend, workers=workers, progress=progress)
+    elapsed = time.perf_counter() - started
+    ran = [cell.key for cell in to_place if cell.key not in finished_before]
 
     (folder / "figures").mkdir(parents=True, exist_ok=True)
-    analysis = reproduction.analyse(results, size_value, folder)
+    try:
+        analysis = reproduction.analyse(results, size_value, folder)
+    except KeyError as missing:
+        if not not_run:
+            raise
+        raise ValueError(
+            f"{name}: the analysis needs cell {missing} that this call did not run (the cells "
+            f"selection left out {len(not_run)} cell(s)); its results are kept: run the rest "
+            f"with --resume {folder}"
+        ) from missing
     claims = list(analysis.claims)
     if not all(isinstance(c, Claim) for c in claims):
         raise ValueError(f"{name}: the analysis must return Claim objects")
@@ -237,10 +264,43 @@ def run_reproduction(
         if not path.is_file() or not path.resolve().is_relative_to(folder.resolve()):
             raise ValueError(f"{name}: figure {title!r} ({path}) is not a file in {folder}")
     write_claims(folder, claims)
-    run = RunFacts(backend, len(cells), ran, skipped, elapsed, bool(earlier))
+    run = RunFacts(backend, len(every_cell), ran, skipped, elapsed, bool(earlier), not_run)
     report = report_markdown(reproduction, size, info, run, analysis, folder)
     write_text_atomic(folder / "report.md", report)
-    return ReproductionOutcome(folder, size, claims, figures, results, ran, skipped, elapsed)
+    return ReproductionOutcome(
+        folder, size, claims, figures, results, ran, skipped, elapsed, not_run
+    )
+
+
+def select_cells(name: str, cells: Sequence[Cell], patterns: Sequence[str] | None) -> set[str]:
+    """The keys of ``cells`` that match one of ``patterns`` (``fnmatch``; all when ``None``).
+
+    Raises:
+        ValueError: an empty selection list, a pattern that is not a non-empty string, or one
+            that matches no cell (the message lists the keys).
+    """
+    keys = [cell.key for cell in cells]
+    if patterns is None:
+        return set(keys)
+    if isinstance(patterns, str) or not patterns:
+        raise ValueError(
+            f"{name}: cells = {patterns!r} is not allowed; expected a non-empty list of key "
+            "patterns"
+        )
+    chosen: set[str] = set()
+    for pattern in patterns:
+        if not isinstance(pattern, str) or not pattern:
+            raise ValueError(
+                f"{name}: cells pattern {pattern!r} is not allowed; expected a non-empty string"
+            )
+        matched = fnmatch.filter(keys, pattern)
+        if not matched:
+            raise ValueError(
+                f"{name}: cells pattern {pattern!r} matches none of this size's cells: "
+                f"{', '.join(keys)}"
+            )
+        chosen.update(matched)
+    return chosen
 
 
 @dataclass(frozen=True)
@@ -253,6 +313,7 @@ class RunFacts:
     skipped: Sequence[str]
     elapsed: float
     continued: bool
+    not_run: Sequence[str] = ()
 
 
 def report_markdown(
@@ -272,6 +333,11 @@ def report_markdown(
         f"- size `{size}`; {run.n_cells} cells on backend `{run.backend}`: {len(run.ran)} run "
         f"now in {run.elapsed:.1f} s, {len(run.skipped)} finished earlier and loaded",
     ]
+    if run.not_run:
+        lines.append(
+            f"- **{len(run.not_run)} cells not run** (this call selected cells by pattern; "
+            f"continue the folder with `--resume` to run them): {', '.join(run.not_run)}"
+        )
     if run.continued:
         lines.append(
             "- this folder continues an earlier call: its provenance is in `config.json` "
