@@ -39,7 +39,7 @@ import numpy as np
 import spacemarl.algos  # noqa: F401  (registers the learners whose configs the cells use)
 from spacemarl.algos.api import make_config, registered_algorithms
 from spacemarl.analysis import plots
-from spacemarl.analysis.claims import Claim, Rule
+from spacemarl.analysis.claims import Claim, Kind, Rule
 from spacemarl.analysis.report import markdown_table, write_csv
 from spacemarl.analysis.stats import bootstrap_ci, iqm
 from spacemarl.core.registry import make
@@ -353,127 +353,182 @@ def scripted_level(values: np.ndarray) -> Level:
 
 
 # -- the analysis -------------------------------------------------------------------------------
+# Every claim of every setting is always listed: measured when its cells finished, else not
+# run with the reason (a setting the size leaves out, or a cell a ``cells=`` selection left
+# out), so the claims table has the same rows whichever cells ran.
+OUTSIDE_SIZE = "not measured at this size"
+
+
+def _missing(keys: list[str]) -> str:
+    """The not-run reason of a claim whose cells did not run in this run folder."""
+    return f"cell {', '.join(keys)} not run (a cells selection left it out)"
+
+
 def _claims(
-    experiment: str, comm: bool, learned: dict[str, np.ndarray], scripted: dict[str, np.ndarray]
+    experiment: str,
+    comm: bool,
+    names: tuple[str, ...],
+    learned: dict[str, np.ndarray],
+    scripted: dict[str, np.ndarray],
+    reason: str | None,
 ) -> list[Claim]:
+    """The learners' claims of one setting.
+
+    Args:
+        names: the size's learners (each gets its claims, measured or not run).
+        learned: ``{algo: (seeds,)}`` coverage of the learners whose cell finished.
+        scripted: ``{"random" / "oracle": (episodes,)}`` of the scripted cells that finished.
+        reason: why the whole setting is not run (outside the size), or None.
+    """
     labels = {"experiment": experiment, "communication": comm_label(comm)}
-    document = _document(experiment)
-    random = scripted["random"]
-    oracle_mean = float(np.mean(scripted["oracle"]))
+    random_key, oracle_key = scripted_key(experiment, "random"), scripted_key(experiment, "oracle")
     out: list[Claim] = []
-    for algo, values in learned.items():
+    for algo in names:
         upper = _upper(algo)
-        statement = f"{upper} covers more than random camera motion"
-        # paired by episodes: the random policy's mean on the very episodes every seed faced
-        out.append(
-            Claim.paired(
-                values,
-                np.full_like(values, float(np.mean(random))),
-                statement,
-                _document(experiment, algo),
-                quantity="coverage − random tilting's coverage",
-                labels=labels,
-                asserted=(experiment, comm, statement) in ASSERTED,
+        key = learned_key(experiment, comm, algo)
+        values = learned.get(algo)
+        own = reason or (None if values is not None else _missing([key]))
+        beats = f"{upper} covers more than random camera motion"
+        asserted = (experiment, comm, beats) in ASSERTED
+        why = own or (None if "random" in scripted else _missing([random_key]))
+        if why is not None or values is None:
+            out.append(
+                Claim.not_run(
+                    beats,
+                    _document(experiment, algo),
+                    rule=Rule.above(0.0),
+                    reason=why or OUTSIDE_SIZE,
+                    labels=labels,
+                    asserted=asserted,
+                )
             )
-        )
-        out.append(
-            Claim.level(
-                values,
-                f"{upper} reaches our goal of {GOAL:.0%} coverage",
-                f"— (our goal; the document's best is {DOCUMENT_MADDPG[experiment]:.1%})",
-                quantity="coverage (IQM over seeds)",
-                rule=Rule.above(GOAL),
-                labels=labels,
+        else:
+            # paired by episodes: the random policy's mean on the very episodes every seed faced
+            out.append(
+                Claim.paired(
+                    values,
+                    np.full_like(values, float(np.mean(scripted["random"]))),
+                    beats,
+                    _document(experiment, algo),
+                    quantity="coverage − random tilting's coverage",
+                    labels=labels,
+                    asserted=asserted,
+                )
             )
-        )
-        share = values / oracle_mean
-        low, high = bootstrap_ci(share, iqm)
-        out.append(
-            Claim.from_interval(
-                f"{upper} reaches {GOAL:.0%} of the oracle's coverage",
-                "— (our goal as a share of the upper bound)",
-                statistic="coverage ÷ oracle's mean coverage (IQM over seeds)",
-                estimate=float(iqm(share)),
-                ci_low=float(low),
-                ci_high=float(high),
-                rule=Rule.above(GOAL),
-                n_seeds=len(values),
-                per_seed=share.tolist(),
-                labels=labels,
+        goal = f"{upper} reaches our goal of {GOAL:.0%} coverage"
+        goal_document = f"— (our goal; the document's best is {DOCUMENT_MADDPG[experiment]:.1%})"
+        if own is not None or values is None:
+            out.append(
+                Claim.not_run(
+                    goal,
+                    goal_document,
+                    rule=Rule.above(GOAL),
+                    reason=own or OUTSIDE_SIZE,
+                    labels=labels,
+                )
             )
-        )
-    if "maddpg" in learned:
-        out.append(
-            Claim.level(
-                learned["maddpg"],
-                "MADDPG tracks the ship at least as often as the document's MADDPG",
-                document,
-                quantity="coverage (IQM over seeds)",
-                rule=Rule.above(DOCUMENT_MADDPG[experiment]),
-                labels=labels,
+        else:
+            out.append(
+                Claim.level(
+                    values,
+                    goal,
+                    goal_document,
+                    quantity="coverage (IQM over seeds)",
+                    rule=Rule.above(GOAL),
+                    labels=labels,
+                )
             )
-        )
+        share_statement = f"{upper} reaches {GOAL:.0%} of the oracle's coverage"
+        share_document = "— (our goal as a share of the upper bound)"
+        why = own or (None if "oracle" in scripted else _missing([oracle_key]))
+        if why is not None or values is None:
+            out.append(
+                Claim.not_run(
+                    share_statement,
+                    share_document,
+                    rule=Rule.above(GOAL),
+                    reason=why or OUTSIDE_SIZE,
+                    labels=labels,
+                )
+            )
+        else:
+            share = values / float(np.mean(scripted["oracle"]))
+            low, high = bootstrap_ci(share, iqm)
+            out.append(
+                Claim.from_interval(
+                    share_statement,
+                    share_document,
+                    statistic="coverage ÷ oracle's mean coverage (IQM over seeds)",
+                    estimate=float(iqm(share)),
+                    ci_low=float(low),
+                    ci_high=float(high),
+                    rule=Rule.above(GOAL),
+                    n_seeds=len(values),
+                    per_seed=share.tolist(),
+                    labels=labels,
+                )
+            )
+        if algo == "maddpg":
+            statement = "MADDPG tracks the ship at least as often as the document's MADDPG"
+            rule = Rule.above(DOCUMENT_MADDPG[experiment])
+            if own is not None or values is None:
+                out.append(
+                    Claim.not_run(
+                        statement,
+                        _document(experiment),
+                        rule=rule,
+                        reason=own or OUTSIDE_SIZE,
+                        labels=labels,
+                    )
+                )
+            else:
+                out.append(
+                    Claim.level(
+                        values,
+                        statement,
+                        _document(experiment),
+                        quantity="coverage (IQM over seeds)",
+                        rule=rule,
+                        labels=labels,
+                    )
+                )
     return out
 
 
-def _random_claims(experiment: str, random: np.ndarray) -> list[Claim]:
-    level = scripted_level(random)
+def _random_claims(experiment: str, random: np.ndarray | None, reason: str) -> list[Claim]:
+    """Random tilting against the document's number (``reason``: why, when ``random`` is None)."""
     target = DOCUMENT_RANDOM[experiment]
+    statement = f"random camera motion covers {target:.1%}"
+    document = f"random camera motion {target:.1%}"
+    # exp. 1's footprint was calibrated to this number: it holds by construction
+    kind: Kind = "sanity check" if experiment == "exp1" else "reproduction"
+    labels = {"experiment": experiment, "communication": "any"}
+    if random is None:
+        return [
+            Claim.not_run(
+                statement,
+                document,
+                rule=Rule.contains(target),
+                reason=reason,
+                kind=kind,
+                labels=labels,
+            )
+        ]
+    level = scripted_level(random)
     return [
         Claim.from_interval(
-            f"random camera motion covers {target:.1%}",
-            f"random camera motion {target:.1%}",
+            statement,
+            document,
             statistic="coverage (mean over evaluation episodes, episodes resampled)",
             estimate=level.estimate,
             ci_low=level.low,
             ci_high=level.high,
             rule=Rule.contains(target),
             n_seeds=level.n,
-            # exp. 1's footprint was calibrated to this number: it holds by construction
-            kind="sanity check" if experiment == "exp1" else "reproduction",
-            labels={"experiment": experiment, "communication": "any"},
-        )
-    ]
-
-
-def _not_run(experiment: str, comm: bool | None, names: tuple[str, ...]) -> list[Claim]:
-    """The claims of a setting the size does not run (they stay in the table)."""
-    labels = {
-        "experiment": experiment,
-        "communication": "any" if comm is None else comm_label(comm),
-    }
-    if comm is None:
-        target = DOCUMENT_RANDOM[experiment]
-        return [
-            Claim.not_run(
-                f"random camera motion covers {target:.1%}",
-                f"random camera motion {target:.1%}",
-                rule=Rule.contains(target),
-                kind="sanity check" if experiment == "exp1" else "reproduction",
-                labels=labels,
-            )
-        ]
-    out = [
-        Claim.not_run(
-            f"{_upper(a)} covers more than random camera motion",
-            _document(experiment, a),
-            rule=Rule.above(0.0),
+            kind=kind,
             labels=labels,
-            asserted=(experiment, comm, f"{_upper(a)} covers more than random camera motion")
-            in ASSERTED,
         )
-        for a in names
     ]
-    if "maddpg" in names:
-        out.append(
-            Claim.not_run(
-                "MADDPG tracks the ship at least as often as the document's MADDPG",
-                _document(experiment),
-                rule=Rule.above(DOCUMENT_MADDPG[experiment]),
-                labels=labels,
-            )
-        )
-    return out
 
 
 def _upper(algo: str) -> str:
@@ -491,36 +546,63 @@ def _document(experiment: str, algo: str = "maddpg") -> str:
 
 
 def analyse(results: ResultsByKey, size: Size, run_dir: Path) -> Analysis:
-    """Coverage of every method, the claims, a coverage table and one bar figure per setting."""
+    """Coverage of every method, the claims, a coverage table and one bar figure per setting.
+
+    ``results`` may hold only some of the size's cells (``run_reproduction(..., cells=…)``):
+    a claim whose cells did not finish is listed as not run, a method whose cell did not
+    finish has no table row, a setting with no finished cell no figure.
+    """
     names = learners(size)
     claims: list[Claim] = []
     rows: list[list[str]] = []
     csv_rows: list[list[Any]] = []
     figures: dict[str, Path] = {}
-    for experiment in size.experiments:
-        scripted = {p: episode_coverage(results[scripted_key(experiment, p)]) for p in CHANNEL_FREE}
-        oracle_mean = float(np.mean(scripted["oracle"]))
-        claims += _random_claims(experiment, scripted["random"])
-        for policy in CHANNEL_FREE:
-            level = scripted_level(scripted[policy])
+    for experiment in EXPERIMENTS:
+        in_size = experiment in size.experiments
+        scripted = {
+            p: episode_coverage(results[scripted_key(experiment, p)])
+            for p in CHANNEL_FREE
+            if in_size and scripted_key(experiment, p) in results
+        }
+        oracle_mean = float(np.mean(scripted["oracle"])) if "oracle" in scripted else None
+        random_reason = (
+            OUTSIDE_SIZE if not in_size else _missing([scripted_key(experiment, "random")])
+        )
+        claims += _random_claims(experiment, scripted.get("random"), random_reason)
+        for policy, values in scripted.items():
+            level = scripted_level(values)
             document = DOCUMENT_RANDOM[experiment] if policy == "random" else None
             rows.append(_row(experiment, "any", policy, level, oracle_mean, document))
             csv_rows.append(_csv(experiment, "any", policy, level, oracle_mean))
-        for comm in size.communication:
-            heuristic = episode_coverage(results[scripted_key(experiment, "heuristic", comm)])
-            level = scripted_level(heuristic)
-            rows.append(_row(experiment, comm_label(comm), "heuristic", level, oracle_mean, None))
-            csv_rows.append(_csv(experiment, comm_label(comm), "heuristic", level, oracle_mean))
+        for comm in COMMUNICATION:
+            setting_run = in_size and comm in size.communication
             learned = {
-                a: learned_coverage(results[learned_key(experiment, comm, a)]) for a in names
+                a: learned_coverage(results[learned_key(experiment, comm, a)])
+                for a in names
+                if setting_run and learned_key(experiment, comm, a) in results
             }
-            claims += _claims(experiment, comm, learned, scripted)
+            claims += _claims(
+                experiment, comm, names, learned, scripted, None if setting_run else OUTSIDE_SIZE
+            )
+            if not setting_run:
+                continue
+            bars: dict[str, np.ndarray] = {**learned, **scripted}
+            heuristic_key = scripted_key(experiment, "heuristic", comm)
+            if heuristic_key in results:
+                heuristic = episode_coverage(results[heuristic_key])
+                bars["heuristic"] = heuristic
+                level = scripted_level(heuristic)
+                rows.append(
+                    _row(experiment, comm_label(comm), "heuristic", level, oracle_mean, None)
+                )
+                csv_rows.append(_csv(experiment, comm_label(comm), "heuristic", level, oracle_mean))
             for algo, values in learned.items():
                 level = learned_level(values)
                 document = DOCUMENT_MADDPG[experiment] if algo == "maddpg" else None
                 rows.append(_row(experiment, comm_label(comm), algo, level, oracle_mean, document))
                 csv_rows.append(_csv(experiment, comm_label(comm), algo, level, oracle_mean))
-            bars = {**learned, **scripted, "heuristic": heuristic}
+            if not bars:
+                continue
             path = run_dir / "figures" / f"coverage-{experiment}-comm-{comm_label(comm)}.png"
             figures[f"Coverage, {experiment}, communication {comm_label(comm)}"] = plots.final_bars(
                 bars,
@@ -528,12 +610,6 @@ def analyse(results: ResultsByKey, size: Size, run_dir: Path) -> Analysis:
                 title=f"ship tracking {experiment}, communication {comm_label(comm)}",
                 ylabel="coverage (learners: IQM over seeds; scripted: over episodes)",
             )
-    for experiment in EXPERIMENTS:
-        if experiment not in size.experiments:
-            claims += _not_run(experiment, None, names)
-        for comm in COMMUNICATION:
-            if experiment not in size.experiments or comm not in size.communication:
-                claims += _not_run(experiment, comm, names)
     write_csv(
         run_dir / "results" / "coverage.csv",
         [
@@ -566,7 +642,12 @@ def analyse(results: ResultsByKey, size: Size, run_dir: Path) -> Analysis:
 
 
 def _row(
-    experiment: str, comm: str, method: str, level: Level, oracle: float, document: float | None
+    experiment: str,
+    comm: str,
+    method: str,
+    level: Level,
+    oracle: float | None,
+    document: float | None,
 ) -> list[str]:
     return [
         experiment,
@@ -574,13 +655,13 @@ def _row(
         method,
         f"{level.estimate:.3f} [{level.low:.3f}, {level.high:.3f}]",
         f"{level.n} {level.unit}",
-        f"{level.estimate / oracle:.3f}" if oracle > 0 else "—",
+        f"{level.estimate / oracle:.3f}" if oracle else "—",
         f"{document:.3f}" if document is not None else "—",
     ]
 
 
-def _csv(experiment: str, comm: str, method: str, level: Level, oracle: float) -> list[Any]:
-    share = level.estimate / oracle if oracle > 0 else float("nan")
+def _csv(experiment: str, comm: str, method: str, level: Level, oracle: float | None) -> list[Any]:
+    share = level.estimate / oracle if oracle else float("nan")
     return [
         experiment,
         comm,
