@@ -140,3 +140,57 @@ def lazy_measure_of(info: Any, memory_capacity: float) -> LazyMeasure:
     return lazy_measure(
         captured, downlinked, transferred, relayed, stored_sum, length, memory_capacity
     )
+
+
+def contribution_share(captured: Any, downlinked: Any) -> np.ndarray:
+    """``(…, N)`` each satellite's share of the team's work: its captures plus its downlinks
+    over the team's (0 where the team did nothing).
+
+    A relay satellite on the ground station's orbit captures little but downlinks what the
+    others send it, so its capture share alone would call it lazy; a satellite that stopped
+    once its memory was full (seed 001's reading of its lazy agents) has a small share of both.
+
+    Args:
+        captured, downlinked: ``(…, N)`` images captured and units downlinked per satellite.
+
+    Raises:
+        ValueError: mismatched shapes or negative counts.
+    """
+    c, d = np.asarray(captured, np.float64), np.asarray(downlinked, np.float64)
+    if c.shape != d.shape or c.ndim < 1:
+        raise ValueError(
+            f"contribution_share: captured {c.shape} and downlinked {d.shape} must be the same "
+            "(…, num_agents) shape"
+        )
+    if np.any(c < 0) or np.any(d < 0):
+        raise ValueError("contribution_share: captured and downlinked must be ≥ 0")
+    return _share(c + d)
+
+
+def lazy_measure_of_summary(summary: Any, memory_capacity: float) -> LazyMeasure:
+    """:func:`lazy_measure` of a pipeline evaluation summary (``Evaluation.summary()`` JSON).
+
+    The summary holds, per seed, the mean over the evaluation episodes of every per-satellite
+    field (``info_per_agent``: ``(S, N)``) and of the episode length (``info["length"]``:
+    ``(S,)``), so the shares are shares of those means (the team's totals over the episodes)
+    and the memory fill is the mean memory in use over the mean length.
+
+    Raises:
+        ValueError: naming the fields the summary lacks.
+    """
+    per_agent = summary.get("info_per_agent", {})
+    missing = [name for name in FIELDS[:-1] if name not in per_agent]
+    if missing or "length" not in summary.get("info", {}):
+        raise ValueError(
+            f"lazy_measure_of_summary: the summary lacks per-satellite {missing} or the "
+            f"episode length; the lazy-agent measure needs {list(FIELDS)} (the EOS episode info)"
+        )
+    return lazy_measure(
+        per_agent["captured"],
+        per_agent["downlinked"],
+        per_agent["transferred"],
+        per_agent["relayed_downlinked"],
+        per_agent["stored_sum"],
+        summary["info"]["length"],
+        memory_capacity,
+    )

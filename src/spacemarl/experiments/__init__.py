@@ -21,6 +21,7 @@ MODULES: dict[str, str] = {
     "rover-alignment": "spacemarl.experiments.rover_alignment",
     "rover-coupling": "spacemarl.experiments.rover_coupling",
     "eos": "spacemarl.experiments.eos",
+    "eos-lazy": "spacemarl.experiments.eos_lazy",
     "ship-tracking": "spacemarl.experiments.ship_tracking",
 }
 
