@@ -54,6 +54,13 @@ def test_registered_and_cells_pair_seeds_and_episodes() -> None:
     assert st.SIZES["quick"].eval_episodes == st.SIZES["medium"].eval_episodes == 100
     for name in ("quick", "medium", "full"):
         st.on_policy_updates(st.SIZES[name])  # every size's budget divides into MAPPO updates
+    # medium is the quick config run longer, its replay the quick run's whole replay
+    medium, quick_size = st.SIZES["medium"], st.SIZES["quick"]
+    assert {**medium.maddpg, "buffer_capacity": None} == {
+        **quick_size.maddpg,
+        "buffer_capacity": None,
+    }
+    assert medium.maddpg["buffer_capacity"] == st.team_steps(quick_size) == 48_000
 
 
 def made_up(size: st.Size) -> dict[str, dict[str, Any]]:
@@ -122,6 +129,59 @@ def test_claims_on_made_up_results(tmp_path: Path) -> None:
     assert "| exp1 | on | heuristic | 0.800 [0.800, 0.800] |" in table
 
 
+def claim_rows(claims: list[Any]) -> set[tuple[str, str, str]]:
+    """``(statement, experiment, communication)`` of every claim."""
+    return {(c.statement, c.labels["experiment"], c.labels["communication"]) for c in claims}
+
+
+def test_claims_of_a_cells_subset_are_not_run_and_the_rest_measured(tmp_path: Path) -> None:
+    size = dataclasses.replace(
+        st.SIZES["smoke"], experiments=st.EXPERIMENTS, communication=st.COMMUNICATION
+    )
+    for folder in ("figures", "results"):
+        (tmp_path / folder).mkdir()
+    full = st.analyse(made_up(size), size, tmp_path)
+    left_out = {"exp2-random", "exp1-oracle", "exp1-comm-on-matd3", "exp2-comm-on-heuristic"}
+    part = {k: v for k, v in made_up(size).items() if k not in left_out}
+    analysis = st.analyse(part, size, tmp_path)
+    # the same claims table rows whichever cells ran
+    assert claim_rows(list(analysis.claims)) == claim_rows(list(full.claims))
+    off2 = {"experiment": "exp2", "communication": "off"}
+    beats = find_claim(analysis.claims, st.BEATS_RANDOM, **off2)
+    assert beats.verdict == "not run" and "exp2-random" in beats.note and beats.asserted
+    # the goal needs the learner's cell alone: measured (IQM of 0.70, 0.80)
+    goal = find_claim(analysis.claims, "MADDPG reaches our goal of 90% coverage", **off2)
+    assert goal.estimate == pytest.approx(0.75) and goal.verdict == "does not hold"
+    random2 = find_claim(
+        analysis.claims, "random camera motion covers 60.4%", experiment="exp2", communication="any"
+    )
+    assert random2.verdict == "not run"
+    # exp. 1 without the oracle: the shares are not run, the paired claim is measured
+    off1 = {"experiment": "exp1", "communication": "off"}
+    share = find_claim(analysis.claims, "MADDPG reaches 90% of the oracle's coverage", **off1)
+    assert share.verdict == "not run" and "exp1-oracle" in share.note
+    assert find_claim(analysis.claims, st.BEATS_RANDOM, **off1).estimate == pytest.approx(0.25)
+    on1 = {"experiment": "exp1", "communication": "on"}
+    matd3 = [c for c in analysis.claims if c.statement.startswith("MATD3") and c.labels == on1]
+    assert len(matd3) == 3 and all(c.verdict == "not run" for c in matd3)
+    maddpg = find_claim(analysis.claims, "MADDPG reaches our goal of 90% coverage", **on1)
+    assert maddpg.verdict == "does not hold"
+    # a finished claim keeps its full-run numbers
+    for claim in analysis.claims:
+        if claim.verdict != "not run":
+            same = find_claim(full.claims, claim.statement, **claim.labels)
+            assert (claim.estimate, claim.ci_low, claim.ci_high) == (
+                same.estimate,
+                same.ci_low,
+                same.ci_high,
+            )
+    table = "\n".join(analysis.sections[1].lines)
+    assert "| exp2 | any | random |" not in table and "| exp2 | any | oracle |" in table
+    assert "| exp1 | on | matd3 |" not in table and "| exp2 | on | heuristic |" not in table
+    # no oracle in exp. 1: no share of it
+    assert "| exp1 | off | maddpg | 0.750 [0.700, 0.800] | 2 seeds | — | 0.635 |" in table
+
+
 def test_scripted_cell_is_the_environments_policy_on_the_fixed_episodes(tmp_path: Path) -> None:
     oracle = st.scripted_cell(tmp_path, "exp1", "oracle", st.EVAL_SEED, 8)
     random = st.scripted_cell(tmp_path, "exp1", "random", st.EVAL_SEED, 8)
@@ -165,3 +225,46 @@ def test_smoke_run(tmp_path: Path) -> None:
     )
     random = np.mean(outcome.results["exp1-random"]["coverage_per_episode"])
     assert beats.estimate == pytest.approx(float(np.mean(maddpg - random)))
+
+
+# -- the claims at the quick size -----------------------------------------------------------------
+# st.ASSERTED, chosen before this test first ran: MADDPG covers more than random camera motion
+# on exp. 1 and exp. 2 without communication (the document's one comparison, in its setting).
+# Only the cells those claims need run — both experiments' MADDPG cell without communication
+# and random tilting — the same cells as in `spacemarl reproduce ship-tracking --size quick`.
+CLAIM_CELLS = ["exp?-comm-off-maddpg", "exp?-random"]
+
+
+@pytest.mark.claim
+def test_quick_maddpg_covers_more_than_random(tmp_path: Path) -> None:
+    quick = st.SIZES["quick"]
+    outcome = run_reproduction(
+        REPRODUCTION,
+        "quick",
+        tmp_path,
+        progress=False,
+        command=["pytest", "claim"],
+        cells=CLAIM_CELLS,
+    )
+    for claim in outcome.claims:
+        if claim.verdict != "not run":
+            print(f"{claim.statement:<68} {claim.labels} {claim.verdict:<14} {claim.estimate}")
+    print(f"report: {outcome.report}")
+    assert set(outcome.cells_run) == {
+        "exp1-comm-off-maddpg",
+        "exp2-comm-off-maddpg",
+        "exp1-random",
+        "exp2-random",
+    }
+    asserted = {
+        (c.labels["experiment"], c.labels["communication"] == "on", c.statement)
+        for c in outcome.claims
+        if c.asserted
+    }
+    assert asserted == st.ASSERTED
+    for experiment, comm, statement in sorted(st.ASSERTED):
+        claim = find_claim(
+            outcome.claims, statement, experiment=experiment, communication=st.comm_label(comm)
+        )
+        assert claim.n_seeds == quick.seeds
+        assert claim.holds, claim

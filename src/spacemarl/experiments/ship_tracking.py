@@ -96,6 +96,11 @@ SMALL_MADDPG: dict[str, Any] = {
     "actor_learning_rate": 1e-3,
     "critic_learning_rate": 1e-3,
 }
+# medium: the quick config run longer, its replay capped at the quick run's whole replay (48 000
+# team steps, the most recent 960 episodes): a replay sized from medium's 320 000 planned steps
+# is 2.9 GB of training state for 5 seeds, and writing its checkpoint took 14.5 GB and was
+# killed for memory on the 24 GB development machine
+MEDIUM_MADDPG: dict[str, Any] = {**SMALL_MADDPG, "buffer_capacity": 48_000}
 SMALL_MAPPO: dict[str, Any] = {
     "num_envs": 16,
     "hidden_sizes": (64, 64),
@@ -161,7 +166,7 @@ SIZES: dict[str, Size] = {
         eval_episodes=100,
         points=50,
         updates=10_000,
-        maddpg=SMALL_MADDPG,
+        maddpg=MEDIUM_MADDPG,
         mappo=SMALL_MAPPO,
     ),
     # the reference's settings (one environment, an update every 100 steps, learning after
