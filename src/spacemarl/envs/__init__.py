@@ -7,6 +7,9 @@ from spacemarl.core.registry import register
 from spacemarl.envs.eos import PRESETS as EOS_PRESETS
 from spacemarl.envs.eos import heuristic_policy as eos_heuristic
 from spacemarl.envs.eos import make_eos
+from spacemarl.envs.push import PRESETS as PUSH_PRESETS
+from spacemarl.envs.push import heuristic_policy as push_heuristic
+from spacemarl.envs.push import make_push
 from spacemarl.envs.rover import PRESETS as ROVER_PRESETS
 from spacemarl.envs.rover import heuristic_policy as rover_heuristic
 from spacemarl.envs.rover import make_rover
@@ -136,4 +139,23 @@ register(
     renderer=_scouts_frame,
 )
 
-__all__ = ["make_eos", "make_rover", "make_scouts", "make_ship_tracking"]
+
+def _push_frame(env: Any, params: Any, states: Sequence[Any]) -> Any:
+    """The push renderer (arena, goals, targets, robots and their tracks), imported on first
+    use like the rover's."""
+    from spacemarl.envs.push.render import render_frame
+
+    return render_frame(env, params, states)
+
+
+register(
+    "push-v0",
+    make_push,
+    PUSH_PRESETS,
+    "push-heavy-15",
+    "robots push targets too heavy for one of them to a goal (seed 003)",
+    heuristic=push_heuristic,
+    renderer=_push_frame,
+)
+
+__all__ = ["make_eos", "make_push", "make_rover", "make_scouts", "make_ship_tracking"]
