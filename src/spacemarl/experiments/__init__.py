@@ -23,6 +23,7 @@ MODULES: dict[str, str] = {
     "eos": "spacemarl.experiments.eos",
     "eos-lazy": "spacemarl.experiments.eos_lazy",
     "ship-tracking": "spacemarl.experiments.ship_tracking",
+    "push": "spacemarl.experiments.push",
 }
 
 
