@@ -20,7 +20,13 @@ import reference_rover as ref
 from spacemarl import credit
 from spacemarl.credit.structures import counterfactuals, credit_from_values
 from spacemarl.envs.rover import RoverEnv, make_rover
-from spacemarl.envs.rover.objective import closed_form_credit
+from spacemarl.envs.rover.objective import (
+    closed_form_copies_values,
+    closed_form_credit,
+    closed_form_dpp_values,
+    closed_form_step_values,
+    weighted_step_values,
+)
 
 STRUCTURES = ("global", "local", "difference", "difference_po", "dpp")
 INF = math.inf
@@ -74,6 +80,9 @@ def compiled(cfg: Config):
         }
         g, d, p = closed_form_credit(summary, cfg.k)
         out["closed_g"], out["closed_d"], out["closed_p"] = g, d, p
+        if cfg.n >= 2:
+            values = closed_form_dpp_values(summary, cfg.k)
+            out["closed_dpp"] = credit.credit_from_values("dpp", values, cfg.n)
         removed = 1 - jnp.eye(cfg.n, dtype=jnp.int32)
         out["g_full"] = env.objective(summary, jnp.ones((cfg.n,), jnp.int32))
         out["g_without"] = jax.vmap(lambda w: env.objective(summary, w))(removed)
@@ -261,8 +270,8 @@ def test_credit_matches_reference_closed_form_and_identities(cfg):
         got = evaluate(cfg, sc)
         rs = reference(cfg, sc)
         # every structure's generic credit against the reference
-        for s in STRUCTURES:
-            want = ref.credit(rs, s)
+        wants = {s: ref.credit(rs, s) for s in STRUCTURES}
+        for s, want in wants.items():
             nonzero[s] += int(np.any(np.abs(want) > 1e-9))
             if not np.allclose(got[s], want, rtol=RTOL, atol=ATOL):
                 failures.append(f"seed {seed} {s}: spacemarl {got[s]} reference {want}")
@@ -273,6 +282,9 @@ def test_credit_matches_reference_closed_form_and_identities(cfg):
         np.testing.assert_allclose(got["closed_g"], got["global"][0], rtol=RTOL, atol=ATOL)
         np.testing.assert_allclose(got["closed_d"], got["difference"], rtol=RTOL, atol=ATOL)
         np.testing.assert_allclose(got["closed_p"], got["local"], rtol=RTOL, atol=ATOL)
+        if cfg.n >= 2:  # D++ from order statistics: the generic evaluation and the reference
+            np.testing.assert_allclose(got["closed_dpp"], got["dpp"], rtol=RTOL, atol=ATOL)
+            np.testing.assert_allclose(got["closed_dpp"], wants["dpp"], rtol=RTOL, atol=ATOL)
         # D_i = G(z) − G(z_−i), with G(z_−i) the objective with rover i's weight 0
         np.testing.assert_allclose(
             got["difference"], got["g_full"] - got["g_without"], rtol=RTOL, atol=ATOL
@@ -537,3 +549,63 @@ def test_check_structure_rejects_unknown():
         credit.check_structure("gee")
     with pytest.raises(ValueError, match="difference_po"):
         credit.counterfactuals("nope", 3)
+
+
+@pytest.mark.parametrize(("n", "m", "k"), [(2, 3, 1), (3, 4, 2), (4, 3, 3), (5, 4, 2), (5, 2, 5)])
+def test_closed_form_copies_equal_the_weighted_evaluation(n, m, k):
+    """Rover i with n extra copies, per step: order statistics vs the weighted objective, on
+    random distances with exact ties, ineligible rovers and POIs below k observers."""
+    rng = np.random.default_rng(100 * n + 10 * m + k)
+
+    @jax.jit
+    def both(delta, eligible, values):
+        full, _, _ = closed_form_step_values(delta, eligible, values, k)
+        closed = closed_form_copies_values(delta, eligible, values, k, full)
+        rows = np.eye(n, dtype=np.int32)
+        generic = jnp.stack(
+            [
+                jnp.stack(
+                    [
+                        weighted_step_values(
+                            delta, eligible, values, jnp.asarray(1 + extra * rows[i]), k
+                        )
+                        for extra in range(1, n)
+                    ]
+                )
+                for i in range(n)
+            ]
+        )
+        return closed, generic, full
+
+    helped = 0
+    for trial in range(20):
+        # small integers: many exact ties, every sum exact in float32
+        delta = rng.integers(1, 6, (m, n)).astype(np.float32)
+        eligible = rng.random((m, n)) > (0.2 if trial % 2 else 0.5)
+        values = rng.integers(1, 9, m).astype(np.float32)
+        closed, generic, full = both(jnp.asarray(delta), jnp.asarray(eligible), jnp.asarray(values))
+        assert closed.shape == (n, n - 1, m)
+        np.testing.assert_allclose(np.asarray(closed), np.asarray(generic), rtol=1e-6, atol=1e-6)
+        helped += int(np.any(np.asarray(closed) > np.asarray(full)[None, None, :] + 1e-6))
+        # copies never lower a POI's value; with k = 1 they never raise it
+        assert np.all(np.asarray(closed) >= np.asarray(full)[None, None, :])
+        if k == 1:
+            assert np.array_equal(
+                np.asarray(closed), np.broadcast_to(np.asarray(full), (n, n - 1, m))
+            )
+    if k > 1:
+        assert helped >= 5  # the copies matter in many trials: the comparison is not vacuous
+
+
+def test_closed_form_copies_hand_worked():
+    """One POI of value 6, k = 3, δ = (1, 2, 4) with rover 2 not eligible: the team alone has
+    two observers (value 0). Rover 0 + 1 copy: δ's 1, 1, 2 → 6·3/4 = 4.5; + 2 copies: 1, 1, 1 →
+    6; rover 1 + 1 copy: 1, 2, 2 → 6·3/5 = 3.6, + 2: 2, 2, 1 → 3.6 (the best 3 of 1, 2, 2, 2);
+    rover 2 (not eligible): 0."""
+    delta = jnp.asarray([[1.0, 2.0, 4.0]])
+    eligible = jnp.asarray([[True, True, False]])
+    values = jnp.asarray([6.0])
+    full, _, _ = closed_form_step_values(delta, eligible, values, 3)
+    got = closed_form_copies_values(delta, eligible, values, 3, full)
+    np.testing.assert_allclose(np.asarray(full), [0.0])
+    np.testing.assert_allclose(np.asarray(got)[:, :, 0], [[4.5, 6.0], [3.6, 3.6], [0.0, 0.0]])

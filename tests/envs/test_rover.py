@@ -39,6 +39,7 @@ def state_of(env, positions, headings, pois, values, alive=None) -> RoverState:
         poi_values=jnp.asarray(values, jnp.float32),
         best_objective=jnp.zeros((m,), jnp.float32),
         best=jnp.zeros((len(weights), m), jnp.float32),
+        credit=jnp.zeros((n,), jnp.float32),
         time=jnp.int32(0),
     )
 

@@ -32,6 +32,7 @@ from spacemarl.envs.rover.generator import sample_start
 from spacemarl.envs.rover.objective import (
     Participation,
     RoverSummary,
+    closed_form_copies_values,
     closed_form_step_values,
     metric_distance,
     objective,
@@ -84,6 +85,8 @@ class RoverState:
         poi_positions: ``(n_pois, 2)``; poi_values: ``(n_pois,)``.
         best_objective: ``(n_pois,)`` the whole team's best value per POI so far (G's terms).
         best: ``(C, n_pois)`` each counterfactual's best value per POI so far.
+        credit: ``(n_rovers,)`` each rover's episodic credit so far (the credit of ``best``,
+            kept so that a step computes the credit once, not again for the previous state).
         time: ``() int32`` steps taken.
     """
 
@@ -95,6 +98,7 @@ class RoverState:
     poi_values: Array
     best_objective: Array
     best: Array
+    credit: Array
     time: Array
 
 
@@ -244,6 +248,8 @@ class RoverEnv(MultiAgentEnv[RoverState, RoverParams]):
             poi_values=poi_val,
             best_objective=jnp.zeros((self.n_pois,), jnp.float32),
             best=jnp.zeros((len(self._weights), self.n_pois), jnp.float32),
+            # the credit of no value yet is 0 under every structure (D++'s rule included)
+            credit=jnp.zeros((self.num_agents,), jnp.float32),
             time=jnp.int32(0),
         )
         obs = self._observe(jax.random.fold_in(key, 1), state, params)
@@ -275,14 +281,15 @@ class RoverEnv(MultiAgentEnv[RoverState, RoverParams]):
         best = jnp.maximum(state.best, step_values)
         best_objective = jnp.maximum(state.best_objective, team_values)
         n = self.num_agents
-        old_credit = credit_from_values(self.reward, jnp.sum(state.best, -1), n)
-        new_credit = credit_from_values(self.reward, jnp.sum(best, -1), n)
-        new_state = dataclasses.replace(moved, best=best, best_objective=best_objective)
+        new_credit = credit_from_values(self.reward, jnp.sum(best, -1), n).astype(jnp.float32)
+        new_state = dataclasses.replace(
+            moved, best=best, best_objective=best_objective, credit=new_credit
+        )
         obs = self._observe(key, new_state, params)
         ts = TimeStep(
             obs=obs,
             final_obs=obs,
-            reward=(new_credit - old_credit).astype(jnp.float32),
+            reward=new_credit - state.credit,
             terminated=jnp.asarray(False),
             truncated=jnp.asarray(False),
             alive=alive,
@@ -291,7 +298,7 @@ class RoverEnv(MultiAgentEnv[RoverState, RoverParams]):
             info=RoverMetrics(
                 objective=jnp.sum(best_objective),
                 pois_observed=jnp.sum(best_objective > 0).astype(jnp.int32),
-                credit=new_credit.astype(jnp.float32),
+                credit=new_credit,
             ),
         )
         return new_state, ts
@@ -334,11 +341,15 @@ class RoverEnv(MultiAgentEnv[RoverState, RoverParams]):
             return full, alone.T
         if self.reward == "difference":
             return full, jnp.concatenate([full[None, :], removed.T], axis=0)
-        weights = jnp.asarray(self._weights)
         if self.reward == "dpp":
-            return full, jax.vmap(
-                lambda w: weighted_step_values(delta, eligible, state.poi_values, w, self.coupling)
-            )(weights)
+            # full team, each rover removed, rover i with n extra copies (counterfactuals' order)
+            copies = closed_form_copies_values(
+                delta, eligible, state.poi_values, self.coupling, full
+            )
+            n = self.num_agents
+            rows = copies.reshape(n * (n - 1), -1)
+            return full, jnp.concatenate([full[None, :], removed.T, rows], axis=0)
+        weights = jnp.asarray(self._weights)
         # difference_po: viewer v sees rovers within r_c and POIs within r_s of itself
         rd2 = self._rover_d2(state.positions)
         sees_rover = rd2 <= jnp.square(params.communication_radius)

@@ -133,6 +133,58 @@ def closed_form_step_values(
     return full, removed, alone
 
 
+def closed_form_copies_values(
+    delta: Array, eligible: Array, poi_values: Array, coupling: int, full: Array
+) -> Array:
+    """D++'s per-POI values of one step, rover ``i`` counted ``1 + n`` times, from order
+    statistics (no evaluation per counterfactual).
+
+    The ``k`` smallest of the team plus ``n`` extra copies of ``δ_i`` take ``c`` copies and the
+    ``k − c`` smallest of the team, the split of least sum, so the sum is
+    ``min_{c = 0..min(n, k)} (c · δ_i + S_{k−c})`` with ``S_m`` the sum of the team's ``m``
+    smallest (``inf`` with fewer than ``m`` eligible). ``c = 0`` is the team itself, and a
+    superset's ``k`` smallest never sum to more, so the value is ``max(full, V_j · k /
+    min_{c ≥ 1} …)``: exactly ``full`` where the copies do not help (``k = 1``, ``i`` not
+    eligible, ``i`` too far), as the counterfactual evaluation gives.
+
+    Args:
+        delta: ``(n_pois, n_rovers)`` metric distances δ.
+        eligible: ``(n_pois, n_rovers) bool`` rover within r_obs and alive.
+        poi_values: ``(n_pois,)`` V_j.
+        coupling: k.
+        full: ``(n_pois,)`` the team's values (:func:`closed_form_step_values`).
+
+    Returns:
+        ``(n_rovers, n_rovers − 1, n_pois)``: ``[i, n − 1, j]`` the value of POI ``j`` with
+        rover ``i`` counted ``1 + n`` times, ``n = 1 … N − 1``.
+    """
+    n_pois, n_rovers = delta.shape
+    extra = n_rovers - 1
+    if coupling == 1 or extra == 0:
+        return jnp.broadcast_to(full[None, None, :], (n_rovers, extra, n_pois))
+    k = coupling
+    masked = jnp.where(eligible, delta, jnp.inf)
+    width = min(k, n_rovers)
+    smallest = smallest_sorted_reduce(masked, width)  # (M, width)
+    # S_m, m = 0 … k − 1, summed in order (inf once a missing one enters)
+    sums = [jnp.zeros((n_pois,), delta.dtype)]
+    for m in range(1, k):
+        nxt = smallest[:, m - 1] if m - 1 < width else jnp.full((n_pois,), jnp.inf)
+        sums.append(sums[-1] + nxt)
+    d_i = masked.T  # (N, M): inf where rover i is not eligible
+    # best[c] = min over c' = 1..c of (c' · δ_i + S_{k − c'}): the least sum with ≤ c copies
+    best = []
+    running = jnp.full((n_rovers, n_pois), jnp.inf)
+    for c in range(1, k + 1):
+        running = jnp.minimum(running, c * d_i + sums[k - c][None, :])
+        best.append(running)
+    # n copies allow c ≤ min(n, k)
+    totals = jnp.stack([best[min(n, k) - 1] for n in range(1, n_rovers)], axis=1)  # (N, N−1, M)
+    finite = jnp.isfinite(totals)
+    copies = jnp.where(finite, poi_values[None, None, :] * k / jnp.where(finite, totals, 1.0), 0.0)
+    return jnp.maximum(full[None, None, :], copies)
+
+
 @struct.dataclass
 class RoverSummary:
     """What a rover episode leaves for the credit layer (steps t = 1..T after each move).
@@ -213,3 +265,23 @@ def closed_form_credit(summary: RoverSummary, coupling: int) -> tuple[Array, Arr
     )
     g = jnp.sum(jnp.max(full, axis=0))
     return g, g - jnp.sum(jnp.max(removed, axis=0), axis=0), jnp.sum(jnp.max(alone, axis=0), axis=0)
+
+
+def closed_form_dpp_values(summary: RoverSummary, coupling: int) -> Array:
+    """Every D++ counterfactual's episodic objective ``(C,)`` from order statistics.
+
+    The values are ordered as :func:`spacemarl.credit.structures.counterfactuals` lists
+    them for ``dpp``: the team, each rover removed, then rover ``i`` with ``n`` extra copies
+    (``i`` major, ``n = 1 … N − 1``); per POI the best step counts, as in :func:`objective`.
+    ``credit_from_values("dpp", …)`` of them is D++.
+    """
+    eligible = eligibility(summary)
+
+    def step(delta: Array, elig: Array) -> Array:
+        full, removed, _ = closed_form_step_values(delta, elig, summary.poi_values, coupling)
+        copies = closed_form_copies_values(delta, elig, summary.poi_values, coupling, full)
+        n = delta.shape[-1]
+        return jnp.concatenate([full[None, :], removed.T, copies.reshape(n * (n - 1), -1)])
+
+    per_step = jax.vmap(step)(summary.delta, eligible)  # (T, C, M)
+    return jnp.sum(jnp.max(per_step, axis=0), axis=-1)
