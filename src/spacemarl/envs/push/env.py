@@ -250,6 +250,33 @@ class PushMetrics:
 # step) it runs as one compiled program instead of dozens of dispatched operations.
 
 
+def symmetric_draw(key: Array, shape: tuple[int, ...], scale: Array | float) -> Array:
+    """``shape`` offsets uniform in ``±scale`` (``scale`` broadcast to ``shape``); zeros without
+    a draw when every scale is 0 (a ``cond`` on unbatched parameters skips the random bits,
+    the step's main cost after the physics)."""
+
+    def draw(k: Array) -> Array:
+        return jax.random.uniform(k, shape, minval=-1.0, maxval=1.0) * scale
+
+    def zeros(k: Array) -> Array:
+        return jnp.zeros(shape, jnp.float32)
+
+    return jax.lax.cond(jnp.any(jnp.asarray(scale) > 0), draw, zeros, key)
+
+
+def bernoulli_draw(key: Array, shape: tuple[int, ...], prob: Array | float) -> Array:
+    """``shape`` booleans True with probability ``prob``; all False without a draw when
+    ``prob`` is 0."""
+
+    def draw(k: Array) -> Array:
+        return jax.random.uniform(k, shape) < prob
+
+    def never(k: Array) -> Array:
+        return jnp.zeros(shape, bool)
+
+    return jax.lax.cond(jnp.asarray(prob) > 0, draw, never, key)
+
+
 @jax.jit
 def disc_rect_contact(
     centres: Array, radius: Array | float, rect_centres: Array, half: Array
@@ -430,12 +457,17 @@ class PushEnv(MultiAgentEnv[PushState, PushParams]):
                 f"PushParams has no field(s) {sorted(unknown)}; fields: {sorted(names)}"
             )
         merged = {**default_fields(self.num_agents, self.n_targets, self.n_goals), **fields}
+        # checked in float64 (a value beyond float32's range is refused by name, not cast to
+        # inf first), then stored as float32
         for name in ARRAY_FIELDS:
             if name in merged:
-                merged[name] = np.asarray(merged[name], np.float32)
+                merged[name] = np.asarray(merged[name], np.float64)
         params = PushParams(**merged)
         self.validate_params(params)
-        return params
+        arrays: dict[str, Any] = {
+            name: np.asarray(getattr(params, name), np.float32) for name in ARRAY_FIELDS
+        }
+        return dataclasses.replace(params, **arrays)
 
     def validate_params(self, params: PushParams) -> None:
         """Raise ``ValueError`` naming the field, value and allowed range of a bad parameter."""
@@ -582,17 +614,14 @@ class PushEnv(MultiAgentEnv[PushState, PushParams]):
         n = self.num_agents
         working, fail_step = sample_faults(k_faults, params, n, self.max_steps)
         size, radius = params.arena_size, params.robot_radius
-        jitter = jax.random.uniform(k_start, (n, 2), minval=-1.0, maxval=1.0)
-        xy = jnp.clip(
-            params.start_poses[:, :2] + jitter * params.start_jitter, radius, size - radius
-        )
-        turn = jax.random.uniform(k_turn, (n,), minval=-1.0, maxval=1.0) * params.heading_jitter
+        jitter = symmetric_draw(k_start, (n, 2), params.start_jitter)
+        xy = jnp.clip(params.start_poses[:, :2] + jitter, radius, size - radius)
+        turn = symmetric_draw(k_turn, (n,), params.heading_jitter)
         start = jnp.concatenate([xy, (params.start_poses[:, 2] + turn)[:, None]], -1)
         start = start.astype(jnp.float32)
-        shift = jax.random.uniform(k_goal, (self.n_goals, 2), minval=-1.0, maxval=1.0)
-        shift = jnp.tile(shift * params.goal_shift, (1, 2))
+        shift = jnp.tile(symmetric_draw(k_goal, (self.n_goals, 2), params.goal_shift), (1, 2))
         goals = params.goal_rects + shift
-        mirror = jax.random.uniform(k_mirror) < params.goal_mirror_prob
+        mirror = bernoulli_draw(k_mirror, (), params.goal_mirror_prob)
         mirrored = jnp.stack([size - goals[:, 2], goals[:, 1], size - goals[:, 0], goals[:, 3]], -1)
         goals = jnp.where(mirror, mirrored, goals).astype(jnp.float32)
         state = PushState(
@@ -662,21 +691,24 @@ class PushEnv(MultiAgentEnv[PushState, PushParams]):
         radius, size = params.robot_radius, params.arena_size
         half = params.target_size / 2.0
 
-        def overlaps(pos: Array) -> tuple[Array, Array, Array, Array]:
-            rr, direction = disc_overlaps(pos, radius, present)
+        def robot_contacts(pos: Array) -> tuple[Array, Array]:
+            return disc_overlaps(pos, radius, present)
+
+        def target_contacts(pos: Array) -> tuple[Array, Array]:
             pen, normal = disc_rect_contact(pos, radius, targets, half)
             pen = jnp.where(solid[None, :] & present[:, None], jnp.maximum(pen, 0.0), 0.0)
-            return rr, direction, pen, normal
+            return pen, normal
 
         def one_round(_round: int, pos: Array) -> Array:
-            rr, direction, _, _ = overlaps(pos)
+            rr, direction = robot_contacts(pos)
             pos = pos + 0.5 * jnp.sum(rr[..., None] * direction, axis=1)
-            _, _, pen, normal = overlaps(pos)
+            pen, normal = target_contacts(pos)
             pos = pos + jnp.sum(pen[..., None] * normal, axis=1)
             return jnp.where(present[:, None], jnp.clip(pos, radius, size - radius), pos)
 
         positions = jax.lax.fori_loop(0, self.contact_iterations, one_round, positions)
-        rr, _, pen, _ = overlaps(positions)
+        rr, _ = robot_contacts(positions)
+        pen, _ = target_contacts(positions)
         deepest = jnp.maximum(jnp.max(rr, axis=1, initial=0.0), jnp.max(pen, axis=1, initial=0.0))
         return positions, deepest
 
@@ -709,7 +741,7 @@ class PushEnv(MultiAgentEnv[PushState, PushParams]):
         approach = forward[:, None] * jnp.sum(heading[:, None] * toward, -1)
         rams = jnp.any((rr_now > 0.0) & (approach > params.fall_speed), axis=1)
         pinned = deepest > params.pin_depth
-        stumble = jax.random.uniform(k_stumble, (self.num_agents,)) < params.stumble_prob
+        stumble = bernoulli_draw(k_stumble, (self.num_agents,), params.stumble_prob)
         working = still_alive(state.working, state.fail_step, time)
         fell = acting & working & (rams | pinned | stumble)
 
