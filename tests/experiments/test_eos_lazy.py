@@ -21,12 +21,12 @@ from spacemarl.pipeline.cell import RUN_CELL
 HET, HOM = "direct-3-heterogeneous", "direct-3-homogeneous"
 KEYS = [
     f"{HET}-a2c",
-    f"{HOM}-a2c",
     f"{HET}-dqn",
     f"{HET}-vdn",
     f"{HET}-qmix",
     f"{HET}-mappo",
     f"{HET}-mapoca",
+    f"{HOM}-a2c",
 ]
 
 
@@ -252,6 +252,29 @@ def test_laziness_and_the_goal_are_decided_by_the_fixed_rules() -> None:
     assert not any(c.asserted for c in outcome)  # nothing asserted (see the doc)
 
 
+def test_the_analysis_writes_tables_and_figures_of_made_up_results(tmp_path: Path) -> None:
+    learned = [0.0] + [200.0] * (POINTS - 1)
+    results = {
+        key: _fake(key, _team([10.0, 35.0, 10.0], [0.0, 25.0, 0.0]), learned)
+        for key in (f"{HET}-a2c", f"{HET}-vdn", f"{HET}-qmix", f"{HET}-dqn")
+    }
+    (tmp_path / "figures").mkdir()
+    size = dataclasses.replace(eos_lazy.SIZES["smoke"], seeds=SEEDS)
+    analysis = eos_lazy.analyse(results, size, tmp_path)
+    assert all(path.is_file() for path in analysis.figures.values())
+    assert len(analysis.figures) == 2  # captured and transferred, every learner on one axis
+    part2 = next(s for s in analysis.sections if s.title.startswith("Part 2"))
+    rows = {line.split(" | ")[0].strip("| "): line for line in part2.lines}
+    # the curves' last point in team env-steps per seed: 10 updates × 4 envs × 1 step (VDN)
+    assert " | 40 | " in rows["VDN"] and " | 200 | " in rows["A2C"]  # A2C: 10 × 4 envs × 5
+    assert "not run" in rows["MAPPO"] and "not run" in rows["MA-POCA"]
+    with open(tmp_path / "results" / "lazy.csv") as f:
+        lazy = list(csv.DictReader(f))
+    assert len(lazy) == 4 * (SEEDS + 1) * 3  # cells × (seeds + heuristic) × satellites
+    first = [r for r in lazy if r["cell"] == f"{HET}-a2c" and r["policy"] == "greedy"][:3]
+    assert [float(r["work_share"]) for r in first] == pytest.approx([0.125, 0.75, 0.125])
+
+
 # -- the smoke run -------------------------------------------------------------------------------
 def test_smoke_run_writes_the_study(smoke_run: ReproductionOutcome) -> None:
     run_dir = Path(smoke_run.run_dir)
@@ -267,8 +290,10 @@ def test_smoke_run_writes_the_study(smoke_run: ReproductionOutcome) -> None:
     assert f"## Part 2: the learners on {HET}" in report
     with open(run_dir / "results" / "lazy.csv") as f:
         rows = list(csv.DictReader(f))
-    # every cell, policy (greedy, heuristic: smoke evaluates no acting policy), seed, satellite
-    assert len(rows) == len(KEYS) * 2 * 2 * 3
+    # every cell × satellite, for each greedy seed (2) and the heuristic (one deterministic
+    # evaluation; smoke evaluates no acting policy)
+    assert len(rows) == len(KEYS) * (2 + 1) * 3
+    assert {r["policy"] for r in rows} == {"greedy", "heuristic"}
     teams: dict[tuple[str, str, str], list[dict[str, str]]] = {}
     for row in rows:
         teams.setdefault((row["cell"], row["policy"], row["seed"]), []).append(row)
@@ -276,8 +301,9 @@ def test_smoke_run_writes_the_study(smoke_run: ReproductionOutcome) -> None:
         captured = [float(r["captured"]) for r in team]
         for share in ("capture_share", "work_share"):
             total = sum(float(r[share]) for r in team)
-            # the shares sum to one per team (zero for a team that captured nothing)
-            assert total == pytest.approx(1.0 if sum(captured) > 0 else 0.0, abs=1e-9)
+            # the shares sum to one per team (zero for a team that captured nothing), up to
+            # the CSV's 6 decimals
+            assert total == pytest.approx(1.0 if sum(captured) > 0 else 0.0, abs=3e-6)
         for r in team:
             assert 0.0 <= float(r["memory_fill"]) <= 1.0
             assert float(r["relayed_downlinked"]) <= float(r["downlinked"]) + 1e-9

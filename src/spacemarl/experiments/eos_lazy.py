@@ -166,7 +166,8 @@ SIZES: dict[str, Size] = {
     ),
     # ≈ 20 min niced on the shared 2-core machine: the seed's A2C for 24 000 team env-steps
     # per seed (300 of its updates), every learner on the same budget
-    "quick": Size(seeds=3, eval_episodes=4, points=30, a2c_updates=300),
+    # (the acting policies are not evaluated here: one compilation less per cell)
+    "quick": Size(seeds=3, eval_episodes=4, points=30, a2c_updates=300, stochastic=False),
     # as far as the CPU goes: 5× quick (120 000 team env-steps per seed)
     "medium": Size(seeds=3, eval_episodes=8, points=50, a2c_updates=1500),
     # the seed's budget (300 000 A2C updates of 16 × 5: 24 M team env-steps per seed), every
@@ -275,9 +276,11 @@ def run_spec(size: Size, preset: str, algo: str) -> RunSpec:
 
 
 def plan(size: Size) -> list[tuple[str, str]]:
-    """``(preset, algo)`` of every cell: part 1's A2C cells, then part 2's on :data:`REGIME`."""
-    out = [(preset, "a2c") for preset in size.scenarios]
+    """``(preset, algo)`` of every cell: A2C on :data:`REGIME`, part 2's learners there, then
+    A2C on part 1's other scenarios (so that a run cut short has part 2 first)."""
+    out = [(REGIME, "a2c")] if REGIME in size.scenarios else []
     out += [(REGIME, algo) for algo in size.learners]
+    out += [(preset, "a2c") for preset in size.scenarios if preset != REGIME]
     return out
 
 
@@ -293,6 +296,16 @@ def grid(size: Size) -> list[Cell]:
         )
         for preset, algo in plan(size)
     ]
+
+
+def team_env_steps(result: dict[str, Any]) -> np.ndarray:
+    """``(points,)`` team env-steps per seed collected by the end of each curve block: updates ×
+    ``num_envs × steps_per_update`` (IQL, VDN, QMIX) or ``× rollout_length`` (the rest)."""
+    spec = result["spec"]
+    config = make_config(spec["algo"], spec["config"])
+    per_env = config.steps_per_update if spec["algo"] in OFF_POLICY else config.rollout_length
+    updates = np.asarray(result["curves"]["updates"], np.float64)
+    return updates * int(config.num_envs) * int(per_env)
 
 
 # -- the lazy-agent measure of a cell -------------------------------------------------------
@@ -500,7 +513,7 @@ def _write_tables(run_dir: Path, results: ResultsByKey, rows: list[list[Any]]) -
     curve_rows = []
     for key, result in results.items():
         curves = {name: eos.curve(result, name) for name in (CAPTURED, TRANSFERRED, DOWNLINKED)}
-        steps = eos.team_env_steps(result)
+        steps = team_env_steps(result)
         for seed in range(curves[CAPTURED].shape[0]):
             for t, step in enumerate(steps):
                 curve_rows.append(
@@ -612,7 +625,7 @@ def learner_rows(results: ResultsByKey) -> list[list[Any]]:
         rows.append(
             [
                 LEARNER_NAMES[algo],
-                f"{eos.team_env_steps(result)[-1]:.0f}",
+                f"{team_env_steps(result)[-1]:.0f}",
                 _iqm_text(captured),
                 versus,
                 _iqm_text(eos.evaluated(result, DOWNLINKED)),
@@ -707,7 +720,7 @@ def _figures(run_dir: Path, results: ResultsByKey) -> dict[str, Path]:
     heuristic = float(eos.evaluated(first, CAPTURED, "heuristic")[0])
     # the learners log on different update grids: every curve is interpolated (per seed) onto
     # one grid of team env-steps, the budget in :data:`FIGURE_POINTS` steps
-    total = float(eos.team_env_steps(first)[-1])
+    total = float(team_env_steps(first)[-1])
     xs = np.linspace(total / FIGURE_POINTS, total, FIGURE_POINTS)
     for name in (CAPTURED, TRANSFERRED):
         what = name.removesuffix("_total")
@@ -715,7 +728,7 @@ def _figures(run_dir: Path, results: ResultsByKey) -> dict[str, Path]:
         for label, result in present.items():
             values = eos.curve(result, name)
             smooth = running_average(values, max(1, values.shape[1] // 10))
-            steps = eos.team_env_steps(result)
+            steps = team_env_steps(result)
             curves[label] = np.stack([np.interp(xs, steps, row) for row in smooth])
         refs = {f"heuristic ({heuristic:.0f})": heuristic}
         if name == CAPTURED:
