@@ -16,8 +16,18 @@
    batch 8192 and 65536 (the latter with ``--big-steps`` steps per rollout, default 20, to keep
    the run short; throughput per step does not depend on the rollout length once it is long
    enough to hide the call overhead).
-4. Prints markdown tables under the machine header and saves everything as JSON under
+4. EOS (``--eos-batches``, default 1, 1024, 8192; preset ``direct-3-heterogeneous``, the
+   setting of the earlier EOS figures).
+5. Prints markdown tables under the machine header and saves everything as JSON under
    ``benchmarks/results/compare_anchors_<timestamp>.json``.
+
+Side by side with an earlier commit (``--before DIR``: a ``git worktree add DIR <commit>``
+checkout): every spacemarl measurement (the goal setting, EOS, and the spacemarl side of the
+anchor comparison) is made twice per round, once with ``DIR/src`` first on the worker's
+``PYTHONPATH`` and once with this checkout, alternating; each row then holds ``before``,
+``after`` and their ratio (best try of each). ``--reset`` picks the reset strategy of this
+checkout's side (``spacemarl.core.reset``; the earlier commit may not have strategies, so its
+side always runs its default ``env.step``).
 
 Matched setting (``MATCHED_OVERRIDES``): ``n_rovers=5, n_pois=7, coupling=2, reward="global"``
 on the default 40 × 40 world, with a fixed random POI layout (seed 7, uniform in [2, 38]²,
@@ -142,19 +152,53 @@ def run_vmas(batch: int, steps: int, repeats: int, timeout: float | None) -> dic
 
 
 def run_ours(
-    overrides: dict[str, Any], batch: int, steps: int, repeats: int, timeout: float | None
+    overrides: dict[str, Any],
+    batch: int,
+    steps: int,
+    repeats: int,
+    timeout: float | None,
+    reset: str | None = None,
+    pythonpath: str | None = None,
+    env_id: str = ENV_ID,
+    preset: str = PRESET,
 ) -> dict[str, Any]:
-    """The spacemarl rover at ``batch`` in a fresh process (``spacemarl.bench.env`` worker)."""
-    spec = {
-        "env_id": ENV_ID,
-        "preset": PRESET,
+    """A spacemarl environment (the rover by default) at ``batch`` in a fresh process.
+
+    ``reset``: the reset strategy (``None``: the worker's default, which an earlier commit
+    without strategies understands too); ``pythonpath``: another checkout's ``src`` first on
+    the worker's path.
+    """
+    spec: dict[str, Any] = {
+        "env_id": env_id,
+        "preset": preset,
         "batch": batch,
         "steps": steps,
         "repeats": repeats,
-        "overrides": overrides,
+        "overrides": to_jsonable(overrides),
         "seed": 0,
     }
-    return run_worker(spec, timeout=timeout)
+    if reset is not None:
+        spec["reset"] = reset
+    return run_worker(spec, timeout=timeout, pythonpath=pythonpath)
+
+
+def side_by_side(
+    measure: Any, rounds: int, before: str | None, reset: str | None
+) -> dict[str, Any]:
+    """``measure(reset, pythonpath)`` for this checkout and, with ``before``, the earlier one,
+    alternating for ``rounds`` rounds; the best try of each side and ``ratio`` = after / before.
+    """
+    tries: dict[str, list[dict[str, Any]]] = {"after": [], "before": []}
+    for _ in range(rounds):
+        if before is not None:
+            tries["before"].append(_with_load(measure(None, str(Path(before) / "src"))))
+        tries["after"].append(_with_load(measure(reset, None)))
+    out: dict[str, Any] = {"after": best_of(tries["after"]), "tries": tries}
+    if before is not None:
+        out["before"] = best_of(tries["before"])
+        a, b = _rate(out["after"]), _rate(out["before"])
+        out["ratio"] = a / b if a and b else None
+    return out
 
 
 def _with_load(row: dict[str, Any]) -> dict[str, Any]:
@@ -193,24 +237,33 @@ def comparison_table(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-def goal_table(rows: list[dict[str, Any]]) -> str:
-    """Markdown: reward, batch, steps, env-steps/s, agent-steps/s, peak RSS."""
+def goal_table(rows: list[dict[str, Any]], label: str = "reward") -> str:
+    """Markdown: setting, batch, steps, env-steps/s, agent-steps/s, peak RSS (and, side by side
+    with an earlier commit, its env-steps/s and the ratio)."""
+    paired = any("before" in row for row in rows)
+    extra_head = " before env-steps/s | ratio |" if paired else ""
     lines = [
-        "| reward | batch | steps | env-steps/s | agent-steps/s | peak RSS MB |",
-        "| --- | ---: | ---: | ---: | ---: | ---: |",
+        f"| {label} | batch | steps | env-steps/s | agent-steps/s | peak RSS MB |{extra_head}",
+        "| --- | ---: | ---: | ---: | ---: | ---: |" + (" ---: | ---: |" if paired else ""),
     ]
     for row in rows:
         res = row["result"]
+        extra = ""
+        if paired:
+            ratio = row.get("ratio")
+            extra = f" {format_rate(_rate(row['before']))} | " + (
+                f"{ratio:.2f}× |" if ratio else "- |"
+            )
         if "error" in res:
             lines.append(
-                f"| {row['reward']} | {row['batch']} | {row['steps']} | "
-                f"failed: {res['error'][:60]} | | |"
+                f"| {row[label]} | {row['batch']} | {row['steps']} | "
+                f"failed: {res['error'][:60]} | | |{extra}"
             )
             continue
         lines.append(
-            f"| {row['reward']} | {row['batch']} | {row['steps']} | "
+            f"| {row[label]} | {row['batch']} | {row['steps']} | "
             f"{format_rate(res['env_steps_per_s'])} | {format_rate(res['agent_steps_per_s'])} | "
-            f"{res['peak_rss_mb']:.0f} |"
+            f"{res['peak_rss_mb']:.0f} |{extra}"
         )
     return "\n".join(lines)
 
@@ -226,6 +279,21 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--big-steps", type=int, default=20, help="rollout length at batch > 8192")
     p.add_argument("--no-goal", action="store_true", help="skip the 10-rover / 20-POI setting")
     p.add_argument("--no-anchor", action="store_true", help="skip the VMAS comparison")
+    p.add_argument("--eos-batches", default="1,1024,8192", help="EOS batch sizes")
+    p.add_argument("--eos-preset", default="direct-3-heterogeneous")
+    p.add_argument("--no-eos", action="store_true", help="skip EOS")
+    p.add_argument(
+        "--reset",
+        default=None,
+        choices=("every-step", "optimistic", "per-episode"),
+        help="reset strategy of this checkout's side (default: env.step's every-step)",
+    )
+    p.add_argument(
+        "--before",
+        default=None,
+        metavar="DIR",
+        help="a checkout of an earlier commit: measure every spacemarl setting side by side",
+    )
     p.add_argument("--timeout", type=float, default=900.0, help="seconds per process")
     p.add_argument(
         "--rounds",
@@ -251,8 +319,11 @@ def main(argv: list[str] | None = None) -> int:
             "observation_radius 5 = VMAS covering_range 0.25 x 20; rover auto-resets every "
             "40 steps inside the timed loop, VMAS max_steps=None"
         ),
+        "reset": args.reset or "every-step",
+        "before": args.before,
         "anchor": [],
         "goal": [],
+        "eos": [],
     }
 
     if not args.no_anchor:
@@ -279,16 +350,53 @@ def main(argv: list[str] | None = None) -> int:
         for batch in (int(b) for b in args.goal_batches.split(",")):
             steps = args.steps if batch <= 8192 else args.big_steps
             for reward in args.goal_rewards.split(","):
-                res = _with_load(
-                    run_ours(goal_overrides(reward), batch, steps, args.repeats, timeout)
+                pair = side_by_side(
+                    lambda reset, path, reward=reward, batch=batch, steps=steps: run_ours(
+                        goal_overrides(reward), batch, steps, args.repeats, timeout, reset, path
+                    ),
+                    args.rounds if args.before else 1,
+                    args.before,
+                    args.reset,
                 )
                 report["goal"].append(
-                    {"reward": reward, "batch": batch, "steps": steps, "result": res}
+                    {"reward": reward, "batch": batch, "steps": steps, "result": pair["after"]}
+                    | {k: v for k, v in pair.items() if k != "after"}
                 )
                 print(
-                    f"  goal {reward} batch {batch}: {format_rate(_rate(res))} env-steps/s",
+                    f"  goal {reward} batch {batch}: {format_rate(_rate(pair['after']))} "
+                    f"env-steps/s"
+                    + (f" ({pair['ratio']:.2f}× before)" if pair.get("ratio") else ""),
                     flush=True,
                 )
+
+    if not args.no_eos:
+        for batch in (int(b) for b in args.eos_batches.split(",")):
+            pair = side_by_side(
+                lambda reset, path, batch=batch: run_ours(
+                    {},
+                    batch,
+                    args.steps,
+                    args.repeats,
+                    timeout,
+                    reset,
+                    path,
+                    "eos-v0",
+                    args.eos_preset,
+                ),
+                args.rounds if args.before else 1,
+                args.before,
+                args.reset,
+            )
+            report["eos"].append(
+                {"preset": args.eos_preset, "batch": batch, "steps": args.steps}
+                | {"result": pair["after"]}
+                | {k: v for k, v in pair.items() if k != "after"}
+            )
+            print(
+                f"  EOS batch {batch}: {format_rate(_rate(pair['after']))} env-steps/s"
+                + (f" ({pair['ratio']:.2f}× before)" if pair.get("ratio") else ""),
+                flush=True,
+            )
 
     report["machine_after"] = {"load_average": [round(x, 2) for x in os.getloadavg()]}
     print()
@@ -303,6 +411,9 @@ def main(argv: list[str] | None = None) -> int:
     if report["goal"]:
         print("\nrover 10 rovers / 20 POIs (goal: 1e6 env-steps/s at batch 8192):\n")
         print(goal_table(report["goal"]))
+    if report["eos"]:
+        print(f"\nEOS {args.eos_preset}:\n")
+        print(goal_table(report["eos"], label="preset"))
     path = save_result(report, args.results, name="compare_anchors")
     print(f"\nsaved: {path}")
     return 0

@@ -3,8 +3,11 @@
 Protocol (see ``/work/shared/BENCHMARKS.md`` and ``docs/benchmarks.md``): for each batch size,
 ``batch`` environments are reset (``vmap``), then one jitted ``lax.scan`` rolls them forward
 ``steps`` steps. Inside the scan, every step samples uniform random team actions per
-environment with :func:`spacemarl.core.check.sample_actions` and calls the public ``env.step``
-(with auto-reset), vmapped over the batch; ``params`` is a traced argument, shared by the batch.
+environment with :func:`spacemarl.core.check.sample_actions` and steps the batch with auto-reset
+through :class:`spacemarl.core.reset.BatchedEnv` under the chosen reset strategy (``reset``:
+``"every-step"``, the default, is the public ``env.step`` vmapped over the batch;
+``"per-episode"`` and ``"optimistic"`` are described in :mod:`spacemarl.core.reset`);
+``params`` is a traced argument, shared by the batch.
 One warm-up call compiles and runs the rollout; then ``repeats`` rollouts are timed, each from
 the same reset state with a fresh key and ending in ``block_until_ready``. The reset is not
 timed. ``env_steps_per_s`` is the median over repeats of ``batch * steps / seconds``; one
@@ -26,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import subprocess
 import sys
@@ -56,7 +60,9 @@ _WORKER_FLAG = "--worker"
 
 
 # -- measurement -----------------------------------------------------------------------------
-def make_rollout(env: Any, params: Any, batch: int, steps: int) -> tuple[Callable, Callable]:
+def make_rollout(
+    env: Any, params: Any, batch: int, steps: int, reset: str = "every-step"
+) -> tuple[Callable, Callable]:
     """The jitted reset and rollout of a benchmark.
 
     Args:
@@ -64,21 +70,23 @@ def make_rollout(env: Any, params: Any, batch: int, steps: int) -> tuple[Callabl
         params: its parameters (shared by the batch; passed to the jitted functions traced).
         batch: parallel environments.
         steps: scan length.
+        reset: the reset strategy (:data:`spacemarl.core.reset.RESET_STRATEGIES`).
 
     Returns:
         ``init(key) -> (state, ts)``: the vmapped reset; ``run(state, ts, key, params) ->
-        (state, ts)``: ``steps`` steps of random actions (sampled inside the scan) and
-        ``env.step`` with auto-reset, vmapped over the batch.
+        (state, ts)``: ``steps`` steps of random actions (sampled inside the scan) and the
+        batch's step with auto-reset; ``state`` is a :class:`~spacemarl.core.reset.BatchState`.
     """
     import jax
 
     from spacemarl.core.check import sample_actions
+    from spacemarl.core.reset import BatchedEnv
 
-    reset = jax.vmap(env.reset, in_axes=(0, None))
-    step = jax.vmap(env.step, in_axes=(0, 0, 0, None))
+    batched = BatchedEnv(env, batch, reset=reset)
+    step = batched.step
 
     def init(key: Any) -> Any:
-        return reset(jax.random.split(key, batch), params)
+        return batched.reset(key, params)
 
     def run(state: Any, ts: Any, key: Any, p: Any) -> Any:
         act = jax.vmap(lambda k, t: sample_actions(env, k, t, p))
@@ -104,6 +112,7 @@ def measure_batch(
     repeats: int = 3,
     overrides: Mapping[str, Any] | None = None,
     seed: int = 0,
+    reset: str = "every-step",
 ) -> dict[str, Any]:
     """Measure one batch size in this process (no fresh process; see :func:`bench_env`).
 
@@ -122,7 +131,7 @@ def measure_batch(
         raise ValueError(f"batch, steps and repeats must be ≥ 1 (got {batch}, {steps}, {repeats})")
     baseline = peak_rss_mb()
     env, params = make(env_id, preset, **dict(overrides or {}))
-    init, run = make_rollout(env, params, batch, steps)
+    init, run = make_rollout(env, params, batch, steps, reset)
     key = jax.random.PRNGKey(seed)
     k_init, k_run = jax.random.split(key)
     state, ts = jax.block_until_ready(init(k_init))
@@ -147,16 +156,137 @@ def measure_batch(
         "rollout_s": statistics.median(seconds),
         "warmup_s": warmup,
         "num_agents": env.num_agents,
+        "reset": reset,
         "baseline_rss_mb": baseline,
         "peak_rss_mb": peak_rss_mb(),
     }
 
 
-def run_worker(spec: Mapping[str, Any], timeout: float | None = None) -> dict[str, Any]:
+def _cost(compiled: Any) -> dict[str, Any]:
+    """XLA's cost analysis (flops, bytes accessed, transcendentals) and the HLO op histogram of
+    a compiled function."""
+    import collections
+    import re
+
+    analysis = compiled.cost_analysis()
+    if isinstance(analysis, list):  # older JAX: one dict per device
+        analysis = analysis[0] if analysis else {}
+    analysis = analysis or {}
+    text = compiled.as_text()
+    ops = collections.Counter(re.findall(r"=\s*[^\s=]+\s+([a-z][a-z0-9\-]*)\(", text))
+    return {
+        "flops": float(analysis.get("flops", float("nan"))),
+        "bytes_accessed": float(analysis.get("bytes accessed", float("nan"))),
+        "transcendentals": float(analysis.get("transcendentals", float("nan"))),
+        "hlo_ops": sum(ops.values()),
+        "ops": dict(ops.most_common()),
+    }
+
+
+def profile_batch(
+    env_id: str,
+    preset: str | None = None,
+    batch: int = 1024,
+    steps: int = 50,
+    repeats: int = 3,
+    overrides: Mapping[str, Any] | None = None,
+    seed: int = 0,
+    reset: str = "every-step",
+) -> dict[str, Any]:
+    """Where a batched step's time goes: XLA's own cost model beside interleaved timings.
+
+    Three programs of ``batch`` environments are compiled and each is run as a ``lax.scan``
+    of ``steps`` steps on fixed random actions: ``step`` (the batch's step under ``reset``),
+    ``step_once`` (``vmap(env.step_once)``: the transition alone, no auto-reset) and ``reset``
+    (``vmap(env.reset)``, one call). For each: ``cost`` (:func:`_cost` of one call: flops,
+    bytes accessed, transcendentals, the HLO op histogram) and the median seconds over
+    ``repeats`` rounds in which the three alternate (a change of load falls on all alike).
+    ``per_env_step`` divides flops and bytes by ``batch``; ``reset_share`` is ``1 −
+    step_once / step`` of the timed medians.
+    """
+    import jax
+
+    import spacemarl.envs  # noqa: F401
+    from spacemarl.core.check import sample_actions
+    from spacemarl.core.registry import make
+    from spacemarl.core.reset import BatchedEnv
+
+    env, params = make(env_id, preset, **dict(overrides or {}))
+    batched = BatchedEnv(env, batch, reset=reset)
+    key = jax.random.PRNGKey(seed)
+    state, ts = jax.jit(batched.reset)(key, params)
+    keys = jax.random.split(jax.random.fold_in(key, 1), batch)
+    actions = jax.jit(jax.vmap(lambda k, t: sample_actions(env, k, t, params)))(keys, ts)
+    once = jax.vmap(env.step_once, in_axes=(0, 0, 0, None))
+
+    def scan_of(fn: Callable) -> Callable:
+        def run(carry: Any, k: Any, p: Any) -> Any:
+            def body(c: Any, kk: Any) -> tuple[Any, Any]:
+                nxt, out = fn(jax.random.split(kk, batch), c, actions, p)
+                return nxt, out.reward.sum()
+
+            return jax.lax.scan(body, carry, jax.random.split(k, steps))
+
+        return jax.jit(run)
+
+    programs = {
+        "step": (scan_of(batched.step), state),
+        "step_once": (scan_of(once), state.envs),
+    }
+    one_call = {
+        "step": jax.jit(batched.step).lower(keys, state, actions, params).compile(),
+        "step_once": jax.jit(once).lower(keys, state.envs, actions, params).compile(),
+        "reset": jax.jit(jax.vmap(env.reset, in_axes=(0, None))).lower(keys, params).compile(),
+    }
+    reset_fn = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))
+    for fn, carry in programs.values():
+        jax.block_until_ready(fn(carry, key, params))
+    jax.block_until_ready(reset_fn(keys, params))
+    seconds: dict[str, list[float]] = {name: [] for name in ("step", "step_once", "reset")}
+    for r in range(repeats):
+        k = jax.random.fold_in(key, r + 2)
+        for name, (fn, carry) in programs.items():
+            t0 = time.perf_counter()
+            jax.block_until_ready(fn(carry, k, params))
+            seconds[name].append((time.perf_counter() - t0) / steps)
+        t0 = time.perf_counter()
+        jax.block_until_ready(reset_fn(keys, params))
+        seconds["reset"].append(time.perf_counter() - t0)
+    parts: dict[str, Any] = {}
+    for name, compiled in one_call.items():
+        cost = _cost(compiled)
+        median = statistics.median(seconds[name])
+        parts[name] = {
+            "seconds_per_call": median,
+            "env_steps_per_s": batch / median,
+            "cost": cost,
+            "per_env_step": {
+                "flops": cost["flops"] / batch,
+                "bytes_accessed": cost["bytes_accessed"] / batch,
+            },
+        }
+    return {
+        "env_id": env_id,
+        "preset": preset,
+        "batch": batch,
+        "steps": steps,
+        "repeats": repeats,
+        "reset": reset,
+        "parts": parts,
+        "reset_share": 1.0
+        - parts["step_once"]["seconds_per_call"] / parts["step"]["seconds_per_call"],
+    }
+
+
+def run_worker(
+    spec: Mapping[str, Any], timeout: float | None = None, pythonpath: str | None = None
+) -> dict[str, Any]:
     """Run :func:`measure_batch` with ``spec`` (its keyword arguments) in a fresh process.
 
     The worker is ``sys.executable -m spacemarl.bench.env --worker JSON`` and prints one JSON
-    line.
+    line. ``pythonpath`` (a checkout's ``src`` folder) is put first on the worker's
+    ``PYTHONPATH``, so that the same measurement runs another version of spacemarl side by side
+    (a ``git worktree`` of an earlier commit).
 
     Returns:
         The worker's dict; on failure (a crash, running out of memory, ``timeout`` seconds)
@@ -164,8 +294,16 @@ def run_worker(spec: Mapping[str, Any], timeout: float | None = None) -> dict[st
     """
     payload = json.dumps(to_jsonable(dict(spec)))
     cmd = [sys.executable, "-m", WORKER_MODULE, _WORKER_FLAG, payload]
+    env = None
+    if pythonpath is not None:
+        env = dict(os.environ)
+        env["PYTHONPATH"] = os.pathsep.join(
+            [pythonpath, *([env["PYTHONPATH"]] if env.get("PYTHONPATH") else [])]
+        )
     try:
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, check=False)
+        proc = subprocess.run(
+            cmd, capture_output=True, text=True, timeout=timeout, check=False, env=env
+        )
     except subprocess.TimeoutExpired:
         return {"batch": spec.get("batch"), "error": f"timed out after {timeout} s"}
     for line in reversed(proc.stdout.strip().splitlines()):
@@ -189,6 +327,7 @@ def bench_env(
     fresh_process: bool = True,
     seed: int = 0,
     timeout: float | None = None,
+    reset: str = "every-step",
 ) -> dict[str, Any]:
     """Benchmark a registered environment's random-action throughput and peak memory.
 
@@ -205,6 +344,7 @@ def bench_env(
             process (fast; ``peak_rss_mb`` is then the process's peak so far).
         seed: PRNG seed of the resets and the actions.
         timeout: seconds allowed per worker process (``None``: no limit).
+        reset: the reset strategy (:data:`spacemarl.core.reset.RESET_STRATEGIES`).
 
     Returns:
         A JSON-serialisable dict: ``kind``, ``env_id``, ``preset``, ``overrides``, ``num_agents``,
@@ -214,7 +354,9 @@ def bench_env(
     """
     import spacemarl.envs  # noqa: F401
     from spacemarl.core.registry import spec as registry_spec
+    from spacemarl.core.reset import check_strategy
 
+    check_strategy(reset)
     entry = registry_spec(env_id)
     preset_name = entry.default_preset if preset is None else preset
     overrides_j = to_jsonable(dict(overrides or {}))
@@ -228,6 +370,7 @@ def bench_env(
             "repeats": int(repeats),
             "overrides": overrides_j,
             "seed": int(seed),
+            "reset": reset,
         }
         if fresh_process:
             results.append(run_worker(args, timeout=timeout))
@@ -244,9 +387,11 @@ def bench_env(
         "repeats": int(repeats),
         "seed": int(seed),
         "fresh_process": bool(fresh_process),
+        "reset": reset,
         "protocol": (
             "jitted lax.scan of random actions (sample_actions) + env.step with auto-reset, "
-            "vmapped over the batch; warm-up call, then median over repeats"
+            f"vmapped over the batch (reset strategy {reset}); warm-up call, then median "
+            "over repeats"
         ),
         "machine": machine_header(),
         "results": results,
@@ -270,7 +415,8 @@ def format_table(result: Mapping[str, Any]) -> str:
     setting = ", ".join(f"{k}={_short(v)}" for k, v in overrides.items()) or "no overrides"
     lines = [
         f"spacemarl bench: {result['env_id']} preset {result['preset']} ({setting}); "
-        f"{result['num_agents']} agents, {result['steps']} steps × {result['repeats']} repeats",
+        f"{result['num_agents']} agents, {result['steps']} steps × {result['repeats']} repeats, "
+        f"reset {result.get('reset', 'every-step')}",
         f"machine: {format_machine(result.get('machine', {}))}",
         "memory: " + ("fresh process per batch" if result.get("fresh_process") else "this process"),
         "",
@@ -310,6 +456,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--seed", type=int, default=0, help="PRNG seed (default: 0)")
     parser.add_argument(
+        "--reset",
+        default="every-step",
+        choices=("every-step", "optimistic", "per-episode"),
+        help="reset strategy (default: every-step, the public env.step)",
+    )
+    parser.add_argument(
         "--set",
         dest="settings",
         action="append",
@@ -347,6 +499,7 @@ def run_from_args(args: argparse.Namespace) -> int:
         fresh_process=not args.in_process,
         seed=args.seed,
         timeout=args.timeout,
+        reset=args.reset,
     )
     print(format_table(result))
     if not args.no_save:

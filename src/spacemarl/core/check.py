@@ -361,3 +361,130 @@ def check_env(
         _trees_close(
             b_team[b], jit_team(one_next[1].global_state, params), "batched team_state vs unbatched"
         )
+
+
+def _strategy_rollout(batched: Any, key: Array, params: Any, n_steps: int) -> Any:
+    """Scan ``n_steps`` random-action steps of a :class:`~spacemarl.core.reset.BatchedEnv`.
+
+    Returns the first time steps, the stacked time steps ``(n_steps, B, …)``, the states
+    reached ``(n_steps, B, …)`` and the keys each step used ``(n_steps, B)``.
+    """
+    env = batched.env
+    key_reset, key_run = jax.random.split(key)
+    state, ts0 = batched.reset(key_reset, params)
+    act = jax.vmap(lambda k, t: sample_actions(env, k, t, params))
+
+    def body(carry: tuple[Any, TimeStep], k: Array) -> tuple[tuple[Any, TimeStep], Any]:
+        state, ts = carry
+        k_act, k_step = jax.random.split(k)
+        keys = jax.random.split(k_step, batched.num_envs)
+        actions = act(jax.random.split(k_act, batched.num_envs), ts)
+        state, ts = batched.step(keys, state, actions, params)
+        return (state, ts), (ts, state.envs, keys, actions)
+
+    _, (traj, states, keys, actions) = jax.lax.scan(
+        body, (state, ts0), jax.random.split(key_run, n_steps)
+    )
+    return ts0, traj, states, keys, actions
+
+
+def check_reset_strategy(
+    env: MultiAgentEnv[Any, Any],
+    params: Any,
+    strategy: str,
+    *,
+    seed: int = 0,
+    batch: int = 3,
+    n_steps: int | None = None,
+) -> None:
+    """Check ``env``'s batched stepping under a reset strategy of :mod:`spacemarl.core.reset`.
+
+    A random-action rollout of ``batch`` environments over ``n_steps`` steps (default
+    ``2 · max_steps + 3``, so that every environment ends at least one episode and an
+    optimistic pool of ``batch`` entries is drawn again) must: run under ``jit`` and give the
+    same trajectory for the same key; pass the per-step checks of :func:`check_env` on every
+    row (shapes, dtypes, finite values, observation bounds, ``global_state`` equal to
+    ``env.global_state`` of the returned state, ``final_*`` equal to their current twins while
+    an episode goes on, ``state.time`` restarting exactly where an episode ends, truncation at
+    ``max_steps``); and equal a reference built from the unbatched ``step_once`` and ``reset``:
+    ``"every-step"`` and ``"per-episode"`` must equal ``vmap(env.step)`` bit for bit,
+    ``"optimistic"`` must start each ending environment from the next unused pool entry
+    ``reset(split(draw_key, batch)[i])`` in batch order, with the keys the module documents.
+
+    Raises:
+        EnvCheckError: on the first failure, naming the step, the row and the field.
+        ValueError: an unknown strategy.
+    """
+    from spacemarl.core.reset import POOL_SALT, BatchedEnv, check_strategy
+
+    check_strategy(strategy)
+    steps = n_steps if n_steps is not None else 2 * env.max_steps + 3
+    batched = BatchedEnv(env, batch, reset=strategy)
+    key = jax.random.PRNGKey(seed)
+    rollout = jax.jit(lambda k: _strategy_rollout(batched, k, params, steps))
+    first = rollout(key)
+    _trees_close(first, rollout(key), f"{strategy}: same key, two rollouts")
+    ts0, traj, states, keys, actions = jax.tree_util.tree_map(np.asarray, first)
+    state_dim = ts0.global_state.shape[-1]
+    entities = _check_entities(env, params)
+    rows = jax.jit(jax.vmap(jax.vmap(lambda s: env.global_state(s, params))))(states)
+    for t in range(steps):
+        for b in range(batch):
+            where = f"{strategy}: step {t}, environment {b}"
+            one = jax.tree_util.tree_map(lambda x, t=t, b=b: x[t, b], traj)
+            _check_timestep(env, one, params, where, state_dim, entities)
+    if not np.allclose(traj.global_state, np.asarray(rows), rtol=1e-5, atol=1e-5):
+        _fail(f"{strategy}: global_state vs env.global_state of the returned state differ")
+    done = traj.terminated | traj.truncated
+    times = states.time
+    for b in range(batch):
+        expected = 0
+        for t in range(steps):
+            expected += 1
+            where = f"{strategy}: step {t}, environment {b}"
+            if done[t, b]:
+                if times[t, b] != 0:
+                    _fail(f"{where}: the episode ended but state.time is {times[t, b]}, not 0")
+                early = expected < env.max_steps and env.early_truncation
+                if traj.truncated[t, b] and expected != env.max_steps and not early:
+                    _fail(f"{where}: truncated after {expected} steps, max_steps {env.max_steps}")
+                expected = 0
+                continue
+            if times[t, b] != expected:
+                _fail(f"{where}: state.time {times[t, b]}, expected {expected}")
+            for name in ("obs", "action_mask", "alive", "global_state"):
+                now, final = getattr(traj, name)[t, b], getattr(traj, f"final_{name}")[t, b]
+                if not np.array_equal(now, final):
+                    _fail(f"{where}: final_{name} differs from {name} although the episode goes on")
+    if not done.any(axis=0).all():
+        _fail(f"{strategy}: an environment ended no episode in {steps} steps")
+
+    # the reference: env.step_once / env.reset vmapped, the strategy's keys, the pool's
+    # entries handed out on the host in batch order
+    key_reset, _ = jax.random.split(key)
+    reset_b = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))
+    step_once_b = jax.jit(jax.vmap(env.step_once, in_axes=(0, 0, 0, None)))
+    merge_b = jax.jit(jax.vmap(env.merge_reset))
+    split_b = jax.jit(jax.vmap(jax.random.split))
+    state_ref, _ = reset_b(jax.random.split(key_reset, batch), params)
+    pool_key = jax.random.fold_in(key_reset, POOL_SALT)
+    pool: Any = None
+    unused: list[int] = []
+    for t in range(steps):
+        halves = split_b(jnp.asarray(keys[t]))
+        reached, ts = step_once_b(halves[:, 0], state_ref, jnp.asarray(actions[t]), params)
+        ending = np.flatnonzero(np.asarray(ts.done))
+        if strategy == "optimistic":
+            if pool is None or len(unused) < len(ending):
+                pool_key, draw_key = jax.random.split(pool_key)
+                pool = reset_b(jax.random.split(draw_key, batch), params)
+                unused = list(range(batch))
+            index = np.zeros(batch, np.int32)
+            for row in ending:
+                index[row] = unused.pop(0)
+            fresh = jax.tree_util.tree_map(lambda x, i=index: x[i], pool)
+        else:
+            fresh = reset_b(halves[:, 1], params)
+        state_ref, ts = merge_b(ts.done, *fresh, reached, ts)
+        got = jax.tree_util.tree_map(lambda x, t=t: x[t], (states, traj))
+        _trees_close(got, (state_ref, ts), f"{strategy}: step {t} vs the reference")

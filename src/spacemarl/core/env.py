@@ -236,8 +236,30 @@ class MultiAgentEnv(ABC, Generic[State, Params]):
             actions = self._checked_values(actions, params)
         key_step, key_reset = jax.random.split(key)
         next_state, ts = self.step_once(key_step, state, actions, params)
-        done = ts.done
         reset_state, reset_ts = self.reset(key_reset, params)
+        return self.merge_reset(ts.done, reset_state, reset_ts, next_state, ts)
+
+    def merge_reset(
+        self,
+        done: Array,
+        reset_state: State,
+        reset_ts: TimeStep,
+        next_state: State,
+        ts: TimeStep,
+    ) -> tuple[State, TimeStep]:
+        """The auto-reset of :meth:`step`: where ``done``, the fresh episode's state and first
+        ``obs``/``alive``/``action_mask``/``global_state``; the ``final_*`` fields always from
+        ``ts``, the time step ``step_once`` returned for ``next_state``.
+
+        Args:
+            done: ``() bool`` the episode ended on this step.
+            reset_state, reset_ts: what :meth:`reset` returned for the new episode.
+            next_state, ts: what :meth:`step_once` returned.
+
+        Returns:
+            The merged state and time step (see :meth:`step`). The reset strategies of
+            :mod:`spacemarl.core.reset` call this with reset states from elsewhere.
+        """
         merged_state = jax.tree_util.tree_map(
             lambda r, s: jnp.where(done, r, s), reset_state, next_state
         )
