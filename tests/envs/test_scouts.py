@@ -442,3 +442,58 @@ def test_render_draws_the_field_and_the_team_map() -> None:
     for frame in (np.asarray(env.render(state, params)), np.asarray(renderer(env, params, states))):
         assert frame.ndim == 3 and frame.shape[2] == 3 and frame.dtype == np.uint8
         assert frame.std() > 10  # not a blank canvas
+
+
+# -- the field's windows (a cheap reset) ------------------------------------------------------
+@pytest.mark.parametrize(
+    ("size", "spread"), [(0.1, 20.0), (0.5, 32.0), (1.0, 20.0), (2.0, 32.0), (4.0, 32.0)]
+)
+def test_windowed_field_equals_the_whole_grid_field(size: float, spread: float) -> None:
+    # every cell outside a cluster's window is below its cut (generator.cluster_reach), so the
+    # windowed field has the same support and the same values, to float32 rounding (XLA fuses
+    # the two programs differently: at most an ulp or two apart)
+    _, params = make_scouts("seed", cluster_size=size, cluster_spread=spread)
+    keys = jax.random.split(KEY, 96)
+    whole = jax.vmap(lambda k: sample_field(k, params, 5, 64)[0])(keys)
+    window = jax.vmap(lambda k: sample_field(k, params, 5, 64, size)[0])(keys)
+    np.testing.assert_array_equal(np.asarray(whole) > 0, np.asarray(window) > 0)
+    np.testing.assert_allclose(np.asarray(window), np.asarray(whole), rtol=1e-6, atol=0)
+
+
+def test_field_window_sizes_and_the_reach_bound() -> None:
+    from spacemarl.envs.scouts.generator import cluster_reach, field_window
+
+    # size 1: D = 4, offsets within 1, σ within [0.4, 0.933]; q at the nearest cell to the
+    # centre ≤ (1 + √½)² / 0.16 = 18.2; reach = 1 + 0.933 √(2 ln 100 + 18.2) + 0.01 = 5.898
+    assert cluster_reach(1.0) == pytest.approx(5.898, abs=1e-3)
+    assert field_window(1.0) == 12 and field_window(2.0) == 21 and field_window(0.5) == 8
+    assert cluster_reach(0.5) < cluster_reach(1.0) < cluster_reach(4.0)
+
+
+def test_max_cluster_size_bounds_the_parameters_and_make_scouts_fits_it() -> None:
+    env, params = make_scouts("seed", cluster_size=0.5)
+    assert env.max_cluster_size == 0.5 and float(params.cluster_size) == 0.5
+    with pytest.raises(ValueError, match=r"cluster_size = 2.0 exceeds .* max_cluster_size = 0.5"):
+        env.make_params(cluster_size=2.0)
+    assert make_scouts("seed", cluster_size=0.5, max_cluster_size=2.0)[0].max_cluster_size == 2.0
+    assert make_scouts("seed")[0].max_cluster_size == 1.0
+    with pytest.raises(ValueError, match="max_cluster_size = 5"):
+        ScoutsEnv(max_cluster_size=5)
+    # the defaults fit every environment: spread within the small map, size within the window
+    small, _ = make_scouts("small", cluster_size=0.5)
+    defaults = small.default_params()
+    assert float(defaults.cluster_spread) == 8.0 and float(defaults.cluster_size) == 0.5
+
+
+def test_reset_has_no_frontier_and_objective_is_the_map_quality() -> None:
+    env, params = make_scouts("small")
+    state, _ = env.reset(KEY, params)
+    points, exists, distance = env.targets(state)  # the full search over an empty frontier
+    fresh = env.targets(state, fresh=True)
+    np.testing.assert_array_equal(np.asarray(fresh[0]), np.asarray(points))
+    np.testing.assert_array_equal(np.asarray(fresh[1]), np.asarray(exists))
+    np.testing.assert_array_equal(np.asarray(fresh[2]), np.asarray(distance))
+    assert not bool(np.asarray(exists)[:, 3].any())
+    state = dataclasses.replace(state, checked=state.concentration > 0)
+    metrics = env.metrics(state)
+    assert float(metrics.objective) == float(metrics.map_quality) == pytest.approx(1.0)

@@ -121,6 +121,8 @@ class ScoutsMetrics:
         cells_checked: ``() int32`` cells drilled so far.
         resource_cells_found: ``() int32`` checked cells that hold resource.
         resource_cells: ``() int32`` cells that hold resource.
+        objective: ``() float32`` the system objective, the seed's R again (``map_quality``):
+            what evolution's fitness and the pipeline's default score read.
     """
 
     found: Array
@@ -129,6 +131,7 @@ class ScoutsMetrics:
     cells_checked: Array
     resource_cells_found: Array
     resource_cells: Array
+    objective: Array
 
 
 def binary_id_bits(num_agents: int) -> int:
@@ -166,6 +169,12 @@ class ScoutsEnv(MultiAgentEnv[ScoutsState, ScoutsParams]):
             dropped).
         reward: ``sparse`` (R at the episode's end, the seed's) or ``dense`` (R's increase
             each step).
+        max_cluster_size: the largest ``ScoutsParams.cluster_size`` these parameters may hold
+            (0.1..4; larger is refused by :meth:`validate_params`): the field is drawn on a
+            window of that many cells around each cluster
+            (:func:`~spacemarl.envs.scouts.generator.field_window`), which is what makes a reset
+            cheap; the field's values do not depend on it. :func:`make_scouts` sets it to the
+            parameters' own size.
     """
 
     name = "scouts"
@@ -182,6 +191,7 @@ class ScoutsEnv(MultiAgentEnv[ScoutsState, ScoutsParams]):
         control: str = "high",
         agent_id: bool = False,
         reward: str = "sparse",
+        max_cluster_size: float = 4.0,
     ) -> None:
         owner = "ScoutsEnv"
         check_int(owner, "num_agents", num_agents, 1, 64)
@@ -193,6 +203,16 @@ class ScoutsEnv(MultiAgentEnv[ScoutsState, ScoutsParams]):
         check_choice(owner, "control", control, CONTROLS)
         check_choice(owner, "agent_id", agent_id, (True, False))
         check_choice(owner, "reward", reward, REWARDS)
+        if (
+            isinstance(max_cluster_size, bool)
+            or not isinstance(max_cluster_size, int | float)
+            or not 0.1 <= max_cluster_size <= 4.0
+        ):
+            raise ValueError(
+                f"{owner}.max_cluster_size = {max_cluster_size!r} is not allowed; expected a "
+                "number in [0.1, 4] (the range of ScoutsParams.cluster_size)"
+            )
+        self.max_cluster_size = float(max_cluster_size)
         self.num_agents = num_agents
         self.n_real, self.n_fake = n_real, n_fake
         self.n_suspected = n_real + n_fake
@@ -209,8 +229,13 @@ class ScoutsEnv(MultiAgentEnv[ScoutsState, ScoutsParams]):
 
     # -- parameters ------------------------------------------------------------------------
     def default_params(self) -> ScoutsParams:
-        """The seed's defaults (faults off)."""
-        return self.make_params()
+        """The seed's defaults (faults off), with the spread and the cluster size brought
+        within what this environment allows (``grid_size / 2``, ``max_cluster_size``)."""
+        defaults = ScoutsParams()
+        return self.make_params(
+            cluster_spread=min(float(defaults.cluster_spread), self.grid_size / 2),
+            cluster_size=min(float(defaults.cluster_size), self.max_cluster_size),
+        )
 
     def make_params(self, **fields: Any) -> ScoutsParams:
         """Validated ``ScoutsParams(**fields)``.
@@ -231,6 +256,13 @@ class ScoutsEnv(MultiAgentEnv[ScoutsState, ScoutsParams]):
     def validate_params(self, params: ScoutsParams) -> None:
         """Raise ``ValueError`` naming the field, value and allowed range of any bad parameter."""
         validate_fields(params)
+        if float(params.cluster_size) > self.max_cluster_size:
+            raise ValueError(
+                f"ScoutsParams.cluster_size = {params.cluster_size} exceeds this environment's "
+                f"max_cluster_size = {self.max_cluster_size:g} (the window the field is drawn "
+                f"on); allowed [0.1, {self.max_cluster_size:g}], or build the environment with "
+                "a larger max_cluster_size"
+            )
         half = self.grid_size / 2
         if float(params.cluster_spread) > half:
             raise ValueError(
@@ -279,8 +311,11 @@ class ScoutsEnv(MultiAgentEnv[ScoutsState, ScoutsParams]):
         ij = jnp.clip(jnp.floor(xy).astype(jnp.int32), 0, g - 1)
         return ij[..., 0] * g + ij[..., 1]
 
-    def targets(self, state: ScoutsState) -> tuple[Array, Array, Array]:
+    def targets(self, state: ScoutsState, fresh: bool = False) -> tuple[Array, Array, Array]:
         """Each scout's candidate targets.
+
+        ``fresh=True`` where no cell is checked yet (a reset): there is no frontier, so the
+        search over every cell is skipped (the same values).
 
         Returns:
             ``(points (N, 4, 2), exists (N, 4) bool, distance (N, 4))``: the 1st–3rd nearest
@@ -309,8 +344,16 @@ class ScoutsEnv(MultiAgentEnv[ScoutsState, ScoutsParams]):
         d_near = jnp.stack(nearest, axis=-1)
         padded = jnp.concatenate([state.suspected, jnp.zeros((N_NEAREST, 2), jnp.float32)])
         p_near = padded[order]  # (N, 3, 2)
-        frontier = frontier_cells(state.checked, state.concentration).reshape(-1)
         centres = jnp.asarray(self._centres)
+        if fresh:
+            # no frontier: what the search over an empty frontier gives (argmin of all-inf: 0)
+            points = jnp.concatenate(
+                [p_near, jnp.broadcast_to(centres[0], (self.num_agents, 1, 2))], axis=1
+            )
+            d_none = jnp.full((self.num_agents, 1), jnp.inf, jnp.float32)
+            distance = jnp.concatenate([d_near, d_none], axis=1)
+            return points, jnp.isfinite(distance), distance
+        frontier = frontier_cells(state.checked, state.concentration).reshape(-1)
         # squared distances to every cell (a square root only for the nearest: this is the
         # step's largest array)
         d2_cells = jnp.sum((centres[None] - xy[:, None]) ** 2, axis=-1)  # (N, G·G)
@@ -336,7 +379,9 @@ class ScoutsEnv(MultiAgentEnv[ScoutsState, ScoutsParams]):
     def _reset_impl(self, key: Array, params: ScoutsParams) -> tuple[ScoutsState, TimeStep]:
         k_field, k_prior, k_pose, k_faults, k_obs = jax.random.split(key, 5)
         n, g = self.num_agents, self.grid_size
-        concentration, centres = sample_field(k_field, params, self.n_real, g)
+        concentration, centres = sample_field(
+            k_field, params, self.n_real, g, self.max_cluster_size
+        )
         suspected, real = sample_prior(k_prior, centres, params, self.n_fake, g)
         u = jax.random.uniform(k_pose, (n, 3), minval=-1.0, maxval=1.0)
         xy, heading = g / 2 + u[:, :2], jnp.pi * u[:, 2]
@@ -351,7 +396,8 @@ class ScoutsEnv(MultiAgentEnv[ScoutsState, ScoutsParams]):
             fail_step=fail_step,
             time=jnp.int32(0),
         )
-        return state, self._timestep(k_obs, state, jnp.zeros((n,), jnp.float32), params)
+        zero = jnp.zeros((n,), jnp.float32)
+        return state, self._timestep(k_obs, state, zero, params, fresh=True)
 
     def _step_impl(
         self, key: Array, state: ScoutsState, actions: Array, params: ScoutsParams
@@ -497,19 +543,26 @@ class ScoutsEnv(MultiAgentEnv[ScoutsState, ScoutsParams]):
     def metrics(self, state: ScoutsState) -> ScoutsMetrics:
         """The typed metrics of ``state``."""
         rich = state.concentration > 0
+        quality = self.map_quality(state)
         return ScoutsMetrics(
             found=self.found(state).astype(jnp.float32),
             total=jnp.sum(state.concentration).astype(jnp.float32),
-            map_quality=self.map_quality(state),
+            map_quality=quality,
             cells_checked=jnp.sum(state.checked).astype(jnp.int32),
             resource_cells_found=jnp.sum(state.checked & rich).astype(jnp.int32),
             resource_cells=jnp.sum(rich).astype(jnp.int32),
+            objective=quality,
         )
 
     def _timestep(
-        self, key: Array, state: ScoutsState, reward: Array, params: ScoutsParams
+        self,
+        key: Array,
+        state: ScoutsState,
+        reward: Array,
+        params: ScoutsParams,
+        fresh: bool = False,
     ) -> TimeStep:
-        targets = self.targets(state)
+        targets = self.targets(state, fresh)
         obs = self._observe(key, state, params, targets)
         mask = self.action_mask(state, targets[1])
         return TimeStep(

@@ -7,21 +7,58 @@ rotated by a uniform angle, weights ``U(0.5, 1)``, where ``D = 4 × cluster_size
 diameter in cells. The lobes are summed in log space, so even a cluster much smaller than a
 cell keeps its peak cell; the cluster is then scaled to its peak (a peak value ``U(0.5, 1)``
 per cluster) and cut to 0 below :data:`CUT` of the peak. Clusters add where they overlap.
+
+Only the cells near a cluster can lie above its cut, so each cluster is evaluated on a square
+window of ``field_window(max_size)`` cells around its centre (:func:`cluster_reach` bounds how far
+from the centre a cell above the cut can be) instead of on the whole grid: the values are
+exactly those of the whole-grid evaluation, at a fraction of the cost (the auto-reset draws a
+field on every step of every environment).
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax import lax
 
 Array = jax.Array
 
 MAX_LOBES = 5
 MIN_LOBES = 3
 CUT = 0.05  # concentration below 5 % of a cluster's peak is 0
+# lobe shape bounds (sample_field): offsets within D / 4, sigmas D / 6 × [0.6, 1.4]
+OFFSET_FRACTION = 1 / 4
+SIGMA_FRACTION = (1 / 6 * 0.6, 1 / 6 * 1.4)
+
+
+def cluster_reach(max_size: float) -> float:
+    """How far (in cells, per axis) from its centre a cluster of size ≤ ``max_size`` can have a
+    cell above its cut.
+
+    With ``D = 4 × size``, a lobe ``l`` centred at ``m_l`` (within ``D / 4`` of the cluster
+    centre ``c``) has ``q_l(p) ≥ |p − m_l|² / σ_max²`` and, at the cell ``p_c`` nearest ``c``
+    (within ``√½`` of it: ``c`` lies on the map), ``q_l(p_c) ≤ (D / 4 + √½)² / σ_min²``. A cell
+    ``p`` is above the cut only if some lobe has ``w_l e^{−q_l(p)/2} ≥ (CUT / L) w_l
+    e^{−q_l(p_c)/2}`` (else the ``L ≤ 5`` lobes sum to less than ``CUT`` × the cluster's peak,
+    which is at least each lobe's value at ``p_c``), i.e. ``q_l(p) ≤ 2 ln(L / CUT) +
+    q_l(p_c)``. So ``|p − c| ≤ D / 4 + σ_max √(2 ln(L / CUT) + (D / 4 + √½)² / σ_min²)``,
+    increasing in the size; 0.01 is added against rounding.
+    """
+    diameter = 4.0 * max_size
+    offset = OFFSET_FRACTION * diameter
+    sigma_min, sigma_max = (f * diameter for f in SIGMA_FRACTION)
+    q_near = (offset + math.sqrt(0.5)) ** 2 / sigma_min**2
+    return offset + sigma_max * math.sqrt(2 * math.log(MAX_LOBES / CUT) + q_near) + 0.01
+
+
+def field_window(max_size: float) -> int:
+    """Side in cells of the window that holds every cell of a cluster of size ≤ ``max_size``
+    above its cut: the cells whose centre lies within :func:`cluster_reach` per axis."""
+    return math.floor(2 * cluster_reach(max_size)) + 1
 
 
 def disc_points(u_radius: Array, u_angle: Array, radius: Any, centre: Any) -> Array:
@@ -54,6 +91,7 @@ def cluster_field(
     lobe_weights: Array,
     peaks: Array,
     grid_size: int,
+    max_size: float | None = None,
 ) -> Array:
     """``(C, G, G) float32`` each cluster's concentration from its lobes.
 
@@ -65,9 +103,48 @@ def cluster_field(
         lobe_weights: ``(C, L)`` lobe weights (0 switches a lobe off).
         peaks: ``(C,)`` each cluster's peak concentration.
         grid_size: G.
+        max_size: the largest cluster size the lobes may come from (their shapes must follow
+            :func:`sample_field`'s bounds): each cluster is then evaluated on a window of
+            :func:`field_window` cells around its centre, every other cell being below its cut.
+            ``None`` (or a window as large as the map): every cell is evaluated.
     """
-    cells = jnp.asarray(cell_centres(grid_size))  # (P, 2)
-    rel = cells[None, None] - (centres[:, None] + lobe_offsets)[:, :, None]  # (C, L, P, 2)
+    g = grid_size
+    window = g if max_size is None else min(field_window(max_size), g)
+    if max_size is not None and window < g:
+        # the window's first cell: the lowest cell whose centre is within reach of the centre
+        # (moved back inside the map; the window then still holds every cell within reach)
+        reach = cluster_reach(max_size)
+        origin = jnp.clip(jnp.ceil(centres - reach - 0.5).astype(jnp.int32), 0, g - window)
+        offsets = jnp.arange(window, dtype=jnp.int32)
+        axes = (origin[:, :, None] + offsets).astype(jnp.float32) + 0.5  # (C, 2, W)
+        xs = jnp.broadcast_to(axes[:, 0, :, None], (centres.shape[0], window, window))
+        ys = jnp.broadcast_to(axes[:, 1, None, :], (centres.shape[0], window, window))
+        cells = jnp.stack([xs, ys], -1).reshape(centres.shape[0], 1, -1, 2)  # (C, 1, W², 2)
+    else:
+        origin = jnp.zeros((centres.shape[0], 2), jnp.int32)
+        cells = jnp.asarray(cell_centres(g))[None, None]  # (1, 1, P, 2)
+    values = _lobe_sum(cells, centres, lobe_offsets, lobe_sigmas, lobe_angles, lobe_weights)
+    values = (peaks[:, None] * values).reshape(-1, window, window).astype(jnp.float32)
+    if window == g:
+        return values
+
+    def place(block: Array, start: Array) -> Array:
+        return lax.dynamic_update_slice(jnp.zeros((g, g), jnp.float32), block, (start[0], start[1]))
+
+    return jax.vmap(place)(values, origin)
+
+
+def _lobe_sum(
+    cells: Array,
+    centres: Array,
+    lobe_offsets: Array,
+    lobe_sigmas: Array,
+    lobe_angles: Array,
+    lobe_weights: Array,
+) -> Array:
+    """``(C, P)`` each cluster's value relative to its peak, cut, at ``cells (C or 1, 1, P, 2)``
+    (the peak cell must be among them)."""
+    rel = cells - (centres[:, None] + lobe_offsets)[:, :, None]  # (C, L, P, 2)
     cos, sin = jnp.cos(lobe_angles)[..., None], jnp.sin(lobe_angles)[..., None]
     u = rel[..., 0] * cos + rel[..., 1] * sin
     v = -rel[..., 0] * sin + rel[..., 1] * cos
@@ -79,11 +156,12 @@ def cluster_field(
     shift = jnp.max(e, axis=(1, 2), keepdims=True)
     total = jnp.sum(jnp.exp(e - shift), axis=1)  # (C, P)
     rel_c = total / jnp.max(total, axis=-1, keepdims=True)  # peak cell: 1
-    rel_c = jnp.where(rel_c >= CUT, rel_c, 0.0)
-    return (peaks[:, None] * rel_c).reshape(-1, grid_size, grid_size).astype(jnp.float32)
+    return jnp.where(rel_c >= CUT, rel_c, 0.0)
 
 
-def sample_field(key: Array, params: Any, n_clusters: int, grid_size: int) -> tuple[Array, Array]:
+def sample_field(
+    key: Array, params: Any, n_clusters: int, grid_size: int, max_size: float | None = None
+) -> tuple[Array, Array]:
     """Draw the resource field.
 
     Args:
@@ -92,6 +170,8 @@ def sample_field(key: Array, params: Any, n_clusters: int, grid_size: int) -> tu
             ``cluster_spread``).
         n_clusters: real clusters C.
         grid_size: G.
+        max_size: a bound on ``params.cluster_size`` (known when the program is built): the
+            clusters are then evaluated on windows (:func:`cluster_field`); the same values.
 
     Returns:
         ``(concentration (G, G) float32 indexed [x, y], centres (C, 2) float32)``.
@@ -112,7 +192,7 @@ def sample_field(key: Array, params: Any, n_clusters: int, grid_size: int) -> tu
     angles = jnp.pi * per_lobe[..., 4]
     weights = 0.5 + 0.5 * per_lobe[..., 5]
     weights = jnp.where(jnp.arange(lobes)[None] < n_lobes[:, None], weights, 0.0)
-    fields = cluster_field(centres, offsets, sigmas, angles, weights, peaks, grid_size)
+    fields = cluster_field(centres, offsets, sigmas, angles, weights, peaks, grid_size, max_size)
     return jnp.sum(fields, axis=0), centres
 
 

@@ -16,6 +16,7 @@ scouts, 40 ticks (10 decisions) for tests. ``small-fake``: ``small`` with 3 fake
 binary agent id, sensor failure 0.1 and agent failure 0.15 (the seed's rate).
 ``small-low``: ``small`` under low-level control (40 ticks, one per step)."""
 
+DEFAULT_CLUSTER_SIZE = ScoutsParams().cluster_size
 CONSTRUCTOR_ARGS = tuple(p for p in inspect.signature(ScoutsEnv.__init__).parameters if p != "self")
 PARAM_FIELDS = tuple(f.name for f in dataclasses.fields(ScoutsParams))
 
@@ -47,5 +48,10 @@ def make_scouts(preset: str = "seed", **overrides: Any) -> tuple[ScoutsEnv, Scou
     extra_env, extra_params = split_settings("scouts", overrides, CONSTRUCTOR_ARGS, PARAM_FIELDS)
     env_kwargs.update(extra_env)
     param_kwargs.update(extra_params)
+    # the field's window fits the parameters' own cluster size unless asked otherwise (a
+    # size that is not a valid number is left to ScoutsParams' validation to name)
+    size = param_kwargs.get("cluster_size", DEFAULT_CLUSTER_SIZE)
+    if isinstance(size, int | float) and not isinstance(size, bool) and 0.1 <= size <= 4.0:
+        env_kwargs.setdefault("max_cluster_size", float(size))
     env = ScoutsEnv(**env_kwargs)
     return env, env.make_params(**param_kwargs)
