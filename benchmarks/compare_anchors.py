@@ -330,15 +330,39 @@ def main(argv: list[str] | None = None) -> int:
         ensure_anchor_venv()
         for batch in (int(b) for b in args.batches.split(",")):
             tries: dict[str, list[dict[str, Any]]] = {"spacemarl": [], "vmas": []}
+            if args.before:
+                tries["before"] = []
             for _ in range(args.rounds):  # alternate the sides; keep each side's best
                 tries["vmas"].append(_with_load(run_vmas(batch, args.steps, args.repeats, timeout)))
+                if args.before:
+                    tries["before"].append(
+                        _with_load(
+                            run_ours(
+                                matched_overrides(),
+                                batch,
+                                args.steps,
+                                args.repeats,
+                                timeout,
+                                pythonpath=str(Path(args.before) / "src"),
+                            )
+                        )
+                    )
                 tries["spacemarl"].append(
                     _with_load(
-                        run_ours(matched_overrides(), batch, args.steps, args.repeats, timeout)
+                        run_ours(
+                            matched_overrides(),
+                            batch,
+                            args.steps,
+                            args.repeats,
+                            timeout,
+                            args.reset,
+                        )
                     )
                 )
             ours, vmas = best_of(tries["spacemarl"]), best_of(tries["vmas"])
             row = {"batch": batch, "spacemarl": ours, "vmas": vmas, "tries": tries}
+            if args.before:
+                row["before"] = best_of(tries["before"])
             report["anchor"].append(row)
             print(
                 f"  batch {batch}: spacemarl {format_rate(_rate(ours))}, "
