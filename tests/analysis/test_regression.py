@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from spacemarl.analysis.regression import (
+    bootstrap_coefficients,
     coefficient_plot,
     factorial_heatmap,
     full_factorial,
@@ -221,3 +222,23 @@ def test_figures_are_written(tmp_path: Path) -> None:
         assert path.exists() and path.stat().st_size > 1000
     with pytest.raises(ValueError, match="no summaries"):
         grouped_plot([], tmp_path / "none.png")
+
+
+def test_bootstrap_coefficients_recover_known_effects_and_rank_them() -> None:
+    # y = 1 + 2 a − 0.5 b + noise on a 3 × 2 design, 20 repeats: a ∈ {0, 1, 2} (sd √(2/3)),
+    # b ∈ {0, 4} (sd 2): standardised β_a = 2 √(2/3) ≈ 1.633, β_b = −0.5 × 2 = −1
+    rng = np.random.default_rng(1)
+    a, b = np.meshgrid([0.0, 1.0, 2.0], [0.0, 4.0], indexing="ij")
+    x = np.tile(np.stack([a.ravel(), b.ravel()], 1), (20, 1))
+    y = 1 + 2 * x[:, 0] - 0.5 * x[:, 1] + rng.normal(0, 0.1, len(x))
+    fit, draws = bootstrap_coefficients(x, y, ["a", "b"], n_boot=400, seed=0)
+    np.testing.assert_allclose(fit.coef, [2 * math.sqrt(2 / 3), -1.0], atol=0.03)
+    assert draws.shape == (400, 2)
+    np.testing.assert_allclose(draws.mean(axis=0), fit.coef, atol=0.01)
+    contrast = np.abs(draws[:, 0]) - np.abs(draws[:, 1])
+    assert np.quantile(contrast, 0.025) > 0.5  # |β_a| − |β_b| ≈ 0.63, well determined
+    # the draws are per standard deviation of the full sample: the same as ols's bootstrap
+    boot = ols(x, y, ["a", "b"], method="bootstrap", n_boot=400, seed=0)
+    np.testing.assert_allclose(np.quantile(draws, [0.025, 0.975], axis=0), [boot.low, boot.high])
+    with pytest.raises(ValueError, match="groups has shape"):
+        bootstrap_coefficients(x, y, ["a", "b"], groups=np.zeros(3))

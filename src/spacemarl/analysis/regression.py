@@ -34,6 +34,7 @@ __all__ = [
     "FactorialDesign",
     "GroupedSummary",
     "Regression",
+    "bootstrap_coefficients",
     "coefficient_plot",
     "factorial_heatmap",
     "full_factorial",
@@ -397,6 +398,59 @@ def ols(
         mean=mean,
         scale=scale,
     )
+
+
+def bootstrap_coefficients(
+    x: Any,
+    y: Any,
+    names: Sequence[str] | None = None,
+    *,
+    groups: Any = None,
+    n_boot: int = 2000,
+    seed: int = 0,
+) -> tuple[Regression, np.ndarray]:
+    """The standardised OLS fit and its bootstrap draws, for statistics of several coefficients
+    (``|β_agents| − max |β_other|``, ``|β_size| − |β_spread|``) that one coefficient's interval
+    does not give.
+
+    The factors are standardised once, over all rows (so every draw is per standard deviation
+    of the full sample, as the fit is); whole ``groups`` (the independent unit; ``None``: rows)
+    are resampled with replacement and the model refitted; a resample that lost a factor's
+    variation is skipped.
+
+    Returns:
+        ``(fit, draws)``: :func:`ols`'s classical fit and ``draws (n_kept, k)`` the refitted
+        coefficients.
+
+    Raises:
+        ValueError: as :func:`ols`; fewer than ``max(10, n_boot // 2)`` resamples fitted.
+    """
+    fit = ols(x, y, names)
+    xa, ya = _as_matrix(x, y, "bootstrap_coefficients")
+    n, k = xa.shape
+    z = (xa - fit.mean) / fit.scale
+    a = np.concatenate([np.ones((n, 1)), z], axis=1)
+    unit = np.arange(n) if groups is None else np.asarray(groups)
+    if unit.shape != (n,):
+        raise ValueError(f"bootstrap_coefficients: groups has shape {unit.shape}; expected ({n},)")
+    if not isinstance(n_boot, int) or isinstance(n_boot, bool) or n_boot < 1:
+        raise ValueError(f"bootstrap_coefficients: n_boot = {n_boot!r} must be an int >= 1")
+    _, members = np.unique(unit, return_inverse=True)
+    g = int(members.max()) + 1
+    index = [np.flatnonzero(members == i) for i in range(g)]
+    rng = np.random.default_rng(seed)
+    draws = []
+    for _ in range(n_boot):
+        rows = np.concatenate([index[i] for i in rng.integers(0, g, size=g)])
+        if np.linalg.matrix_rank(a[rows]) < k + 1:
+            continue
+        draws.append(_fit(a[rows], ya[rows])[1:])
+    if len(draws) < max(10, n_boot // 2):
+        raise ValueError(
+            f"bootstrap_coefficients: only {len(draws)} of {n_boot} resamples could be fitted; "
+            "use more groups (the independent units)"
+        )
+    return fit, np.asarray(draws)
 
 
 # -- grouped summaries (Fig. 3) ------------------------------------------------------------
