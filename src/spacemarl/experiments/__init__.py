@@ -24,6 +24,7 @@ MODULES: dict[str, str] = {
     "eos-lazy": "spacemarl.experiments.eos_lazy",
     "ship-tracking": "spacemarl.experiments.ship_tracking",
     "push": "spacemarl.experiments.push",
+    "scouts-parameters": "spacemarl.experiments.scouts_parameters",
 }
 
 
