@@ -1,9 +1,10 @@
 """Scripted push policies: a heuristic (reads the true state) and a uniform random policy.
 
 The heuristic works on one target at a time, the whole team together: the active target
-nearest to a goal. It pushes that target along the face normal that points most nearly to the
-goal (an axis of the world, since targets do not rotate): each acting robot takes a slot
-behind the target's back face (slots spread along the face, as many as fit; the others wait
+nearest to a goal. It pushes that target along a face normal towards the goal (an axis of the
+world, since targets do not rotate; vertically until the target is level with the goal, then
+horizontally). Each acting robot takes a slot behind the target's back face (slots spread
+along the face in the order the robots stand across it, as many as fit; the others wait
 behind them), walks round the target when it is in front of it (first beside it, then down
 beside it to the back), and once in its slot drives straight along the push direction.
 Robots slow to half speed when a teammate is just ahead, below the fall threshold of the
@@ -25,6 +26,7 @@ Array = jax.Array
 
 SLOT_TOLERANCE = 1.5  # distance from its slot at which a robot starts pushing
 FACE_GAP = 0.5  # slots sit this far behind the back face
+AXIS_TOLERANCE = 0.5  # a vertical gap to the goal below this counts as closed
 SLOT_GAP = 0.2  # gap between neighbouring robots in their slots
 DETOUR = 3.0  # clearance kept when walking round the target
 
@@ -54,7 +56,9 @@ def heuristic_policy(env: PushEnv, state: PushState, params: PushParams) -> Arra
     k = jnp.argmin(gdist)
     centre, g = state.targets[k], to_goal[k]
     half = jnp.asarray(params.target_size)[k] / 2.0
-    x_axis = jnp.abs(g[0]) >= jnp.abs(g[1])
+    # a fixed order of the axes (close the vertical gap, then the horizontal one): choosing
+    # the larger gap flips between faces on a diagonal and the team keeps walking round
+    x_axis = jnp.abs(g[1]) <= AXIS_TOLERANCE
     d = jnp.where(
         x_axis,
         jnp.array([1.0, 0.0]) * jnp.where(g[0] >= 0, 1.0, -1.0),
@@ -63,9 +67,13 @@ def heuristic_policy(env: PushEnv, state: PushState, params: PushParams) -> Arra
     perp = jnp.stack([-d[1], d[0]])
     half_d, half_p = jnp.sum(half * jnp.abs(d)), jnp.sum(half * jnp.abs(perp))
 
-    # slots along the back face, one per acting robot in index order, as many as fit with
+    # slots along the back face, one per acting robot in the order they stand across the
+    # push direction (so nobody crosses a teammate's path to its slot), as many as fit with
     # their centres on the face; the others wait one robot further back
-    rank = jnp.cumsum(acting) - 1
+    rel = pos - centre[None]
+    along, across = rel @ d, rel @ perp
+    order = jnp.argsort(jnp.where(acting, across, jnp.inf))
+    rank = jnp.argsort(order)
     spacing = 2.0 * radius + SLOT_GAP
     fit = jnp.floor(2.0 * half_p / spacing) + 1.0
     pushers = jnp.minimum(jnp.maximum(jnp.sum(acting), 1), fit)
@@ -75,8 +83,6 @@ def heuristic_policy(env: PushEnv, state: PushState, params: PushParams) -> Arra
     depth = back + jnp.where(waiting, 2.0 * radius + DETOUR, 0.0)
     slot = centre[None] - d[None] * depth[:, None] + perp[None] * offset[:, None]
 
-    rel = pos - centre[None]
-    along, across = rel @ d, rel @ perp
     side = jnp.where(across >= 0, 1.0, -1.0)
     beside = half_p + radius + DETOUR
     in_front = along > -(half_d + radius)
