@@ -1,6 +1,6 @@
 """spacemarl ``push-v0`` ``transport-like`` vs VMAS ``transport`` (+ BenchMARL MAPPO), side by side.
 
-    .venv/bin/python benchmarks/push_vs_vmas.py                      # both parts (~15 min)
+    .venv/bin/python benchmarks/push_vs_vmas.py     # both parts (~15 min, quiet machine)
     .venv/bin/python benchmarks/push_vs_vmas.py --no-train --batches 1,64   # a quick look
 
 Run it niced on a shared machine (``nice -n 19``). It installs the anchor venv
@@ -185,15 +185,16 @@ def _record_callback(base: type) -> type:
         def __init__(self) -> None:
             super().__init__()
             self.evaluations: list[dict[str, Any]] = []
-            self.clock = {"start": 0.0, "eval_s": 0.0}
+            self.clock = {"start": 0.0, "eval_s": 0.0, "eval_start": 0.0}
 
         def on_evaluation_end(self, rollouts: list[Any]) -> None:
             delivered, returns = _vmas_episode_outcomes(list(rollouts))
-            now = time.perf_counter()
+            # training seconds up to this evaluation's start, the earlier evaluations excluded
+            trained = self.clock["eval_start"] - self.clock["start"] - self.clock["eval_s"]
             self.evaluations.append(
                 {
                     "frames": int(self.experiment.total_frames),
-                    "train_s": now - self.clock["start"] - self.clock["eval_s"],
+                    "train_s": trained,
                     "delivery_rate": sum(delivered) / len(delivered),
                     "return": sum(returns) / len(returns),
                     "episodes": len(delivered),
@@ -261,8 +262,8 @@ def benchmarl_worker(
 
     def timed_evaluation() -> None:
         e0 = time.perf_counter()
-        inner()
-        # the callback ran inside: its train_s already excluded the earlier evaluations
+        clock["eval_start"] = e0
+        inner()  # the callback runs inside and reads eval_start
         clock["eval_s"] += time.perf_counter() - e0
 
     experiment._evaluation_loop = timed_evaluation
