@@ -1,6 +1,6 @@
 """The ship-tracking reproduction: its cells, its claims on made-up results (estimates and
-verdicts by hand), the scripted cell against the environment's own policies, and the whole
-pipeline at the smoke size."""
+verdicts by hand) and on a subset of them, the scripted cell against the environment's own
+policies, the whole pipeline at the smoke size, and the asserted claims at the quick size."""
 
 from __future__ import annotations
 
