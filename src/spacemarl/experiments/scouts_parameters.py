@@ -22,14 +22,15 @@ one key (:func:`mission_key`), so a setting that two studies share is trained on
 both. The analysis reads only finished cells: a study whose cells did not run (``--cells``)
 reports its claims as not run.
 
-Claims (rules fixed here before any run; the claim test asserts :data:`ASSERTED_AT_QUICK`,
-chosen before that test first ran): in study 4, the number of agents has the largest
-standardised regression coefficient and cluster size's coefficient is larger in magnitude than
-spread's — the seed's two headline findings. Everything else is reported only: the same
-dominance of the agents in study 1, the
-signs of the sensor-failure, agent-failure and spread/size coefficients, what the id does
-(bigger gain with more agents; a gain on average over teams of 2 or more; none for one agent),
-the diminishing returns per agent, fake groups barely mattering, and the learners' spread.
+Claims (rules fixed here before any run; :data:`ASSERTED_AT_QUICK` are the claims a quick claim
+test asserts, chosen before any run — that test is not in the suite, as neither held at the
+quick size, docs/reproductions/scouts-parameters.md): in study 4, the number of agents has the
+largest standardised regression coefficient and cluster size's coefficient is larger in
+magnitude than spread's — the seed's two headline findings. Everything else is reported
+only: the same dominance of the agents in study 1, the signs of the sensor-failure,
+agent-failure and spread/size coefficients, what the id does (bigger gain with more agents; a
+gain on average over teams of 2 or more; none for one agent), the diminishing returns per
+agent, fake groups barely mattering, and the learners' spread.
 """
 
 from __future__ import annotations
@@ -76,7 +77,7 @@ NO_EFFECT = Rule.contains(0.0)
 BARELY = Rule.below(0.05)
 # "fake groups are minor": |β_fake| is below a quarter of |β_agents| over the whole interval
 MINOR_FRACTION = 0.25
-# The claims the quick claim test asserts (statement, study), chosen before it first ran: the
+# The claims a quick claim test asserts (statement, study), chosen before any run: the
 # seed's two headline findings as study 4 measures them, so the test trains study 4's cells
 # only (8 at the quick size); study 1's "agents dominate" is reported
 ASSERTED_AT_QUICK: frozenset[tuple[str, str]] = frozenset(
