@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import spacemarl.envs  # noqa: F401  (registers the environments)
-from spacemarl.core import EpisodeStatistics, make, registered, sample_actions
+from spacemarl.core import EpisodeStatistics, check_env, make, registered, sample_actions
 from spacemarl.core.check import check_reset_strategy
 from spacemarl.core.reset import POOL_SALT, BatchedEnv
 
@@ -152,3 +152,10 @@ def test_bad_settings_are_refused() -> None:
     with pytest.raises(ValueError, match="overrides step"):
         BatchedEnv(EpisodeStatistics(env), 2, reset="per-episode")
     BatchedEnv(EpisodeStatistics(env), 2)  # every-step is vmap(env.step): any environment
+
+
+def test_check_env_runs_the_strategy_check() -> None:
+    env, params = make("bandit-v0", None)
+    check_env(env, params, batch=2, reset_strategy="optimistic")
+    with pytest.raises(ValueError, match="reset = 'sometimes'"):
+        check_env(env, params, batch=2, reset_strategy="sometimes")

@@ -183,8 +183,13 @@ def check_env(
     seed: int = 0,
     n_steps: int | None = None,
     batch: int = 3,
+    reset_strategy: str = "every-step",
 ) -> None:
     """Check that ``env`` with ``params`` honours the environment contract.
+
+    ``reset_strategy`` other than ``"every-step"`` (see :mod:`spacemarl.core.reset`) adds
+    :func:`check_reset_strategy` of that strategy (a batch of ``batch`` environments, seed
+    ``seed``) to the checks below, which are those of ``env.step`` itself.
 
     Checks: reset/step run eagerly, under ``jit`` and under ``vmap``; shapes and dtypes match the
     specs; values are finite; observations lie inside the (per-dimension) observation bounds;
@@ -202,6 +207,10 @@ def check_env(
     An ``observation_entities`` layout must add up to the observation width, and its presence
     flags must be 0 or 1. Raises :class:`EnvCheckError` on failure.
     """
+    if reset_strategy != "every-step":
+        from spacemarl.core.reset import check_strategy
+
+        check_strategy(reset_strategy)  # refuse a bad name before the checks run
     key = jax.random.PRNGKey(seed)
     steps = n_steps if n_steps is not None else env.max_steps + 3
     spec = env.action_spec(params)
@@ -361,6 +370,8 @@ def check_env(
         _trees_close(
             b_team[b], jit_team(one_next[1].global_state, params), "batched team_state vs unbatched"
         )
+    if reset_strategy != "every-step":
+        check_reset_strategy(env, params, reset_strategy, seed=seed, batch=batch)
 
 
 def _strategy_rollout(batched: Any, key: Array, params: Any, n_steps: int) -> Any:
