@@ -40,6 +40,8 @@ SMALL: dict[str, dict[str, Any]] = {
     "rover-v0": {"max_steps": 6},
     # segment_length 20 still fits the ground-station window (10) and two targets per segment
     "eos-v0": {"max_steps": 24, "segment_length": 20},
+    # the presets' 200–500-step episodes cost minutes per preset; 40 steps still cover contacts
+    "push-v0": {"max_steps": 40},
 }
 MAX_CYCLES = 4  # max_cycles_test's own
 IDS = [entry.env_id for entry in registered()]
