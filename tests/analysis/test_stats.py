@@ -318,3 +318,15 @@ NAN = float("nan")
 def test_invalid_inputs_raise_value_error(call: object, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         call()  # type: ignore[operator]
+
+
+def test_seed_and_episode_levels() -> None:
+    from spacemarl.analysis.stats import episode_level, seed_level
+
+    # IQM of 1..8 is the mean of 3, 4, 5, 6; every resample's IQM lies within [1, 8]
+    seeds = seed_level([1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0])
+    assert seeds.estimate == pytest.approx(4.5) and (seeds.n, seeds.unit) == (8, "seeds")
+    assert 1.0 <= seeds.low <= 4.5 <= seeds.high <= 8.0
+    episodes = episode_level([0.0, 1.0, 1.0, 0.0])
+    assert episodes.estimate == pytest.approx(0.5) and episodes.unit == "episodes"
+    assert 0.0 <= episodes.low <= 0.5 <= episodes.high <= 1.0

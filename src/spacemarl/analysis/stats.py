@@ -19,13 +19,16 @@ from typing import Any, Literal, SupportsIndex, TypeAlias
 import numpy as np
 
 __all__ = [
+    "Level",
     "PairedDifference",
     "Statistic",
     "bootstrap_ci",
+    "episode_level",
     "iqm",
     "paired_difference",
     "relative_improvement",
     "running_average",
+    "seed_level",
 ]
 
 # Bootstrap resamples are processed in chunks so that ``chunk * n_seeds * T`` stays
@@ -332,3 +335,29 @@ def paired_difference(
     return PairedDifference(
         mean=point, low=float(low), high=float(high), n=int(diff.shape[0]), statistic_name=name
     )
+
+
+@dataclass(frozen=True)
+class Level:
+    """An estimate with its 95 % interval over ``n`` independent units (seeds or episodes)."""
+
+    estimate: float
+    low: float
+    high: float
+    n: int
+    unit: str
+
+
+def seed_level(values: Any) -> Level:
+    """``(seeds,)`` learned results -> their IQM with a bootstrap interval over seeds."""
+    values = np.asarray(values, np.float64)
+    low, high = bootstrap_ci(values, iqm)
+    return Level(float(iqm(values)), float(low), float(high), len(values), "seeds")
+
+
+def episode_level(values: Any) -> Level:
+    """``(episodes,)`` one fixed policy's results -> their mean with a bootstrap interval over
+    the episodes (for a scripted policy, which has no training seed)."""
+    values = np.asarray(values, np.float64)
+    low, high = bootstrap_ci(values, np.mean)
+    return Level(float(np.mean(values)), float(low), float(high), len(values), "episodes")

@@ -901,7 +901,8 @@ def _shares_text(shares: np.ndarray | None) -> str:
     return " / ".join(f"{x:.2f}" for x in mean)
 
 
-def _paired_text(a: np.ndarray, b: np.ndarray) -> str:
+def paired_text(a: np.ndarray, b: np.ndarray) -> str:
+    """``(seeds,)`` paired results -> "mean [low, high]" of ``a − b`` (``—`` when unpaired)."""
     if a.shape != b.shape or a.size < 2:
         return "—"
     d = paired_difference(a, b)
@@ -920,7 +921,7 @@ def direct_rows(results: ResultsByKey) -> list[list[Any]]:
             result = results[f"{preset}-{algo}"]
             captured = evaluated(result, CAPTURED)
             versus = (
-                _paired_text(captured, evaluated(baseline, CAPTURED))
+                paired_text(captured, evaluated(baseline, CAPTURED))
                 if baseline is not None and algo != "a2c"
                 else "—"
             )

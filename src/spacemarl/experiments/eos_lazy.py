@@ -38,7 +38,7 @@ from spacemarl.analysis import plots
 from spacemarl.analysis.claims import Claim, Rule
 from spacemarl.analysis.lazy import LazyMeasure, contribution_share, lazy_measure_of_summary
 from spacemarl.analysis.report import markdown_table, write_csv
-from spacemarl.analysis.stats import bootstrap_ci, iqm, paired_difference, running_average
+from spacemarl.analysis.stats import bootstrap_ci, iqm, running_average
 from spacemarl.core.registry import make
 from spacemarl.experiments import eos
 from spacemarl.experiments.framework import Analysis, Reproduction, ResultsByKey, Section
@@ -597,13 +597,6 @@ def _lazy_section(results: ResultsByKey) -> Section:
     return Section("Part 1: where A2C goes lazy", lines)
 
 
-def _paired_text(a: np.ndarray, b: np.ndarray) -> str:
-    if a.shape != b.shape or a.size < 2:
-        return "—"
-    d = paired_difference(a, b)
-    return f"{d.mean:+.1f} [{d.low:+.1f}, {d.high:+.1f}]"
-
-
 def learner_rows(results: ResultsByKey) -> list[list[Any]]:
     """One row per learner on :data:`REGIME` (and the heuristic), in the study's order."""
     rows: list[list[Any]] = []
@@ -618,7 +611,7 @@ def learner_rows(results: ResultsByKey) -> list[list[Any]]:
         m = measure(result)
         captured = eos.evaluated(result, CAPTURED)
         versus = (
-            _paired_text(captured, eos.evaluated(baseline, CAPTURED))
+            eos.paired_text(captured, eos.evaluated(baseline, CAPTURED))
             if baseline is not None and algo != "a2c"
             else "—"
         )

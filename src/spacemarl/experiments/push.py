@@ -49,7 +49,7 @@ from spacemarl.algos.api import make_config
 from spacemarl.analysis import plots
 from spacemarl.analysis.claims import Claim, Kind, Rule
 from spacemarl.analysis.report import markdown_table, write_csv
-from spacemarl.analysis.stats import bootstrap_ci, iqm
+from spacemarl.analysis.stats import Level, episode_level, seed_level
 from spacemarl.core.registry import make
 from spacemarl.envs.push import SCRIPTED_POLICIES
 from spacemarl.experiments.framework import Analysis, Reproduction, ResultsByKey, Section
@@ -387,29 +387,6 @@ def curve_steps(result: dict[str, Any]) -> np.ndarray:
     config = make_config(result["spec"]["algo"], result["spec"]["config"])
     per_update = int(config.num_envs) * int(config.rollout_length)
     return np.asarray(result["curves"]["updates"], np.float64) * per_update
-
-
-@dataclass(frozen=True)
-class Level:
-    """An estimate with its 95 % interval over ``n`` units (seeds or episodes)."""
-
-    estimate: float
-    low: float
-    high: float
-    n: int
-    unit: str
-
-
-def seed_level(values: np.ndarray) -> Level:
-    """IQM over seeds with its bootstrap interval."""
-    low, high = bootstrap_ci(values, iqm)
-    return Level(float(iqm(values)), float(low), float(high), len(values), "seeds")
-
-
-def episode_level(values: np.ndarray) -> Level:
-    """Mean over episodes with its bootstrap interval (episodes resampled)."""
-    low, high = bootstrap_ci(values, np.mean)
-    return Level(float(np.mean(values)), float(low), float(high), len(values), "episodes")
 
 
 # -- the claims ---------------------------------------------------------------------------------

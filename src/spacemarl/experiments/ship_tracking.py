@@ -41,7 +41,7 @@ from spacemarl.algos.api import make_config, registered_algorithms
 from spacemarl.analysis import plots
 from spacemarl.analysis.claims import Claim, Kind, Rule
 from spacemarl.analysis.report import markdown_table, write_csv
-from spacemarl.analysis.stats import bootstrap_ci, iqm
+from spacemarl.analysis.stats import Level, bootstrap_ci, episode_level, iqm, seed_level
 from spacemarl.core.registry import make
 from spacemarl.envs.ship_tracking import SCRIPTED_POLICIES
 from spacemarl.experiments.framework import Analysis, Reproduction, ResultsByKey, Section
@@ -334,29 +334,6 @@ def episode_coverage(result: dict[str, Any]) -> np.ndarray:
     return np.asarray(result["coverage_per_episode"], np.float64)
 
 
-@dataclass(frozen=True)
-class Level:
-    """A coverage estimate: ``estimate`` with its 95 % interval, over ``n`` units."""
-
-    estimate: float
-    low: float
-    high: float
-    n: int
-    unit: str
-
-
-def learned_level(values: np.ndarray) -> Level:
-    """IQM over seeds with its bootstrap interval."""
-    low, high = bootstrap_ci(values, iqm)
-    return Level(float(iqm(values)), float(low), float(high), len(values), "seeds")
-
-
-def scripted_level(values: np.ndarray) -> Level:
-    """Mean over episodes with its bootstrap interval (episodes resampled)."""
-    low, high = bootstrap_ci(values, np.mean)
-    return Level(float(np.mean(values)), float(low), float(high), len(values), "episodes")
-
-
 # -- the analysis -------------------------------------------------------------------------------
 # Every claim of every setting is always listed: measured when its cells finished, else not
 # run with the reason (a setting the size leaves out, or a cell a ``cells=`` selection left
@@ -519,7 +496,7 @@ def _random_claims(experiment: str, random: np.ndarray | None, reason: str) -> l
                 labels=labels,
             )
         ]
-    level = scripted_level(random)
+    level = episode_level(random)
     return [
         Claim.from_interval(
             statement,
@@ -575,7 +552,7 @@ def analyse(results: ResultsByKey, size: Size, run_dir: Path) -> Analysis:
         )
         claims += _random_claims(experiment, scripted.get("random"), random_reason)
         for policy, values in scripted.items():
-            level = scripted_level(values)
+            level = episode_level(values)
             document = DOCUMENT_RANDOM[experiment] if policy == "random" else None
             rows.append(_row(experiment, "any", policy, level, oracle_mean, document))
             csv_rows.append(_csv(experiment, "any", policy, level, oracle_mean))
@@ -596,13 +573,13 @@ def analyse(results: ResultsByKey, size: Size, run_dir: Path) -> Analysis:
             if heuristic_key in results:
                 heuristic = episode_coverage(results[heuristic_key])
                 bars["heuristic"] = heuristic
-                level = scripted_level(heuristic)
+                level = episode_level(heuristic)
                 rows.append(
                     _row(experiment, comm_label(comm), "heuristic", level, oracle_mean, None)
                 )
                 csv_rows.append(_csv(experiment, comm_label(comm), "heuristic", level, oracle_mean))
             for algo, values in learned.items():
-                level = learned_level(values)
+                level = seed_level(values)
                 document = DOCUMENT_MADDPG[experiment] if algo == "maddpg" else None
                 rows.append(_row(experiment, comm_label(comm), algo, level, oracle_mean, document))
                 csv_rows.append(_csv(experiment, comm_label(comm), algo, level, oracle_mean))
