@@ -72,7 +72,7 @@ def _peak_rss_mb() -> float:
 def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--scenario", default="discovery", choices=["discovery", "transport"])
-    p.add_argument("--n-agents", type=int, default=5)
+    p.add_argument("--n-agents", dest="num_agents", type=int, default=5)
     p.add_argument("--n-targets", type=int, default=7)
     p.add_argument("--agents-per-target", type=int, default=2)
     p.add_argument("--batch", type=int, default=1024)
