@@ -41,7 +41,13 @@ from spacemarl.analysis.claims import Claim, Rule
 from spacemarl.analysis.report import markdown_table, write_csv
 from spacemarl.analysis.stats import bootstrap_ci, iqm, paired_difference, running_average
 from spacemarl.core.registry import make
-from spacemarl.experiments.framework import Analysis, Reproduction, ResultsByKey, Section
+from spacemarl.experiments.framework import (
+    Analysis,
+    Reproduction,
+    ResultsByKey,
+    Section,
+    learned_spec,
+)
 from spacemarl.pipeline.cell import spec_cell
 from spacemarl.pipeline.curves import backfill_unfinished
 from spacemarl.pipeline.spec import RunSpec
@@ -313,19 +319,18 @@ def run_spec(size: Size, setting: Setting) -> RunSpec:
     else:
         updates = size.single_updates if setting.part == "single" else size.multi_updates
         config = dict(size.a2c)
-    return RunSpec(
-        env_id=ENV_ID,
-        algo=setting.algo,
-        preset=setting.preset,
-        overrides=setting.overrides,
-        config=config,
+    return learned_spec(
+        ENV_ID,
+        setting.algo,
+        setting.preset,
+        setting.overrides,
+        config,
         seeds=size.seeds,
         updates=updates,
-        chunk=max(1, updates // CHUNKS),
-        log_every=max(1, updates // size.points),
-        seed=0,
+        points=size.points,
         eval_episodes=size.eval_episodes,
         eval_seed=EVAL_SEED,
+        chunks=CHUNKS,
     )
 
 

@@ -41,7 +41,13 @@ from spacemarl.analysis.report import markdown_table, write_csv
 from spacemarl.analysis.stats import bootstrap_ci, iqm, running_average
 from spacemarl.core.registry import make
 from spacemarl.experiments import eos
-from spacemarl.experiments.framework import Analysis, Reproduction, ResultsByKey, Section
+from spacemarl.experiments.framework import (
+    Analysis,
+    Reproduction,
+    ResultsByKey,
+    Section,
+    learned_spec,
+)
 from spacemarl.pipeline.cell import spec_cell
 from spacemarl.pipeline.spec import RunSpec
 from spacemarl.runner import Cell
@@ -259,19 +265,18 @@ def run_spec(size: Size, preset: str, algo: str) -> RunSpec:
         config["total_updates"] = updates  # sizes the replay buffer from the run
     if algo in ("vdn", "qmix"):
         config["epsilon_anneal_steps"] = max(1, math.ceil(size.epsilon_fraction * budget(size)))
-    return RunSpec(
-        env_id=ENV_ID,
-        algo=algo,
-        preset=preset,
-        overrides={},
-        config=config,
+    return learned_spec(
+        ENV_ID,
+        algo,
+        preset,
+        {},
+        config,
         seeds=size.seeds,
         updates=updates,
-        chunk=max(1, updates // CHUNKS),
-        log_every=max(1, updates // size.points),
-        seed=0,
+        points=size.points,
         eval_episodes=size.eval_episodes,
         eval_seed=EVAL_SEED,
+        chunks=CHUNKS,
     )
 
 

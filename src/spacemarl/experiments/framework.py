@@ -36,6 +36,7 @@ from spacemarl.analysis.claims import Claim, check_unique, claims_markdown, writ
 from spacemarl.analysis.provenance import provenance_markdown
 from spacemarl.analysis.report import figures_markdown
 from spacemarl.experiments.runs import begin_run
+from spacemarl.pipeline.spec import RunSpec
 from spacemarl.runner import Cell, load_result, run_grid
 from spacemarl.storage import check_writable_dir, read_json, to_jsonable, write_text_atomic
 
@@ -372,3 +373,40 @@ def report_markdown(
         "",
     ]
     return "\n".join(lines)
+
+
+def learned_spec(
+    env_id: str,
+    algo: str,
+    preset: str,
+    overrides: Mapping[str, Any],
+    config: Mapping[str, Any],
+    *,
+    seeds: int,
+    updates: int,
+    points: int,
+    eval_episodes: int,
+    eval_seed: int,
+    chunks: int = 10,
+) -> RunSpec:
+    """A learned cell's :class:`~spacemarl.pipeline.spec.RunSpec` as every reproduction builds it.
+
+    ``seeds`` vmapped seeds from training seed 0, ``updates`` in ``chunks`` compiled calls
+    (at least one update each), a curve point every ``updates // points`` updates, and the
+    greedy evaluation on ``eval_episodes`` episodes from ``eval_seed`` (the same keys for every
+    cell of the reproduction).
+    """
+    return RunSpec(
+        env_id=env_id,
+        algo=algo,
+        preset=preset,
+        overrides=dict(overrides),
+        config=dict(config),
+        seeds=seeds,
+        updates=updates,
+        chunk=max(1, updates // chunks),
+        log_every=max(1, updates // points),
+        seed=0,
+        eval_episodes=eval_episodes,
+        eval_seed=eval_seed,
+    )

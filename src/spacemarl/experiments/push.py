@@ -52,7 +52,13 @@ from spacemarl.analysis.report import markdown_table, write_csv
 from spacemarl.analysis.stats import Level, episode_level, seed_level
 from spacemarl.core.registry import make
 from spacemarl.envs.push import SCRIPTED_POLICIES
-from spacemarl.experiments.framework import Analysis, Reproduction, ResultsByKey, Section
+from spacemarl.experiments.framework import (
+    Analysis,
+    Reproduction,
+    ResultsByKey,
+    Section,
+    learned_spec,
+)
 from spacemarl.pipeline.cell import spec_cell
 from spacemarl.pipeline.curves import backfill_unfinished
 from spacemarl.pipeline.evaluate import evaluate_scripted
@@ -268,19 +274,18 @@ def run_spec(size: Size, setting: str, algo: str) -> RunSpec:
         config.update(team_reward="own", decay_updates=size.updates)
     else:
         config["total_updates"] = size.updates
-    return RunSpec(
-        env_id=ENV_ID,
-        algo=algo,
-        preset=SETTINGS[setting].preset,
-        overrides=overrides(size, setting, reward=REWARD[algo]),
-        config=config,
+    return learned_spec(
+        ENV_ID,
+        algo,
+        SETTINGS[setting].preset,
+        overrides(size, setting, reward=REWARD[algo]),
+        config,
         seeds=size.seeds,
         updates=size.updates,
-        chunk=max(1, size.updates // CHUNKS),
-        log_every=max(1, size.updates // size.points),
-        seed=0,
+        points=size.points,
         eval_episodes=size.eval_episodes,
         eval_seed=EVAL_SEED,
+        chunks=CHUNKS,
     )
 
 

@@ -44,7 +44,13 @@ from spacemarl.analysis.report import markdown_table, write_csv
 from spacemarl.analysis.stats import Level, bootstrap_ci, episode_level, iqm, seed_level
 from spacemarl.core.registry import make
 from spacemarl.envs.ship_tracking import SCRIPTED_POLICIES
-from spacemarl.experiments.framework import Analysis, Reproduction, ResultsByKey, Section
+from spacemarl.experiments.framework import (
+    Analysis,
+    Reproduction,
+    ResultsByKey,
+    Section,
+    learned_spec,
+)
 from spacemarl.pipeline.cell import spec_cell
 from spacemarl.pipeline.evaluate import evaluate_scripted
 from spacemarl.pipeline.spec import RunSpec
@@ -248,19 +254,18 @@ def run_spec(size: Size, experiment: str, communication: bool, algo: str) -> Run
         updates = size.updates
         # the replay is sized from the planned updates
         config = {"total_updates": updates, **size.maddpg}
-    return RunSpec(
-        env_id=ENV_ID,
-        algo=algo,
-        preset=experiment,
-        overrides={"communication": communication},
-        config=config,
+    return learned_spec(
+        ENV_ID,
+        algo,
+        experiment,
+        {"communication": communication},
+        config,
         seeds=size.seeds,
         updates=updates,
-        chunk=max(1, updates // CHUNKS),
-        log_every=max(1, updates // size.points),
-        seed=0,
+        points=size.points,
         eval_episodes=size.eval_episodes,
         eval_seed=EVAL_SEED,
+        chunks=CHUNKS,
     )
 
 
